@@ -1,4 +1,5 @@
-"""Baseline controllers on riskenv's public API: deterministic MPC and ORCA."""
+"""Baseline controllers on riskenv's public API: deterministic MPC, ORCA and PPO
+(:mod:`baselines.ppo`, which needs the ``learn`` extra and is not imported here)."""
 
 from baselines.dmpc import DeterministicMPC
 from baselines.orca import orca_velocities

@@ -14,9 +14,13 @@ from riskenv.patterns import CirclePlacement, CrossingPlacement, LanesPlacement
 from riskenv.placement import FixedPlacement, Layout, PlacementError, RandomPlacement
 from riskenv.rewards import RewardWeights
 from riskenv.scenario import Scenario
+from riskenv.single_agent import SingleRobotNavEnv, register
 from riskenv.world import CollisionEvent
 
 __version__ = "0.1.0"
+
+register()  # gymnasium.make("riskenv/SingleRobotNav-v0", scenario=...)
+del register
 
 __all__ = [
     "Circle",
@@ -36,6 +40,7 @@ __all__ = [
     "RewardWeights",
     "RiskNavEnv",
     "Scenario",
+    "SingleRobotNavEnv",
     "env",
     "parallel_env",
     "scenarios",

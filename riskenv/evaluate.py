@@ -25,28 +25,33 @@ when interrupted (DIR/episodes.csv keeps the episodes that finished).
 
 from __future__ import annotations
 
-import argparse
-import importlib.util
 import numbers
 import os
 import shlex
 import sys
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, fields, replace
+from collections.abc import Mapping, Sequence
+from dataclasses import MISSING, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 from riskenv import registry, scenarios
 from riskenv import sweep as sweeps
-from riskenv.backends import BACKENDS, VIDEO_HINT, make_backend, require_imageio, run_tasks
+from riskenv.backends import make_backend, run_tasks
 from riskenv.episodes import EpisodeTask, aggregate, check_count, group_records
 from riskenv.episodes import check_alpha as check_alpha  # the harness's check, re-exported
-from riskenv.report import DatasetError, EpisodeLog, print_failures
+from riskenv.report import EpisodeLog
 from riskenv.results import Results, run_meta
 from riskenv.scenario import Scenario
 from riskenv.sweep import PolicyEntry, Sweep
 
-GRID_FIELDS = ("policies", "alphas", "scenario", "seed", "episodes")  # what a sweep gives
+GRID_FIELDS = (
+    "policies",
+    "alphas",
+    "scenario",
+    "seed",
+    "episodes",
+    "options",
+)  # what a sweep gives
 
 
 @dataclass(frozen=True)
@@ -60,6 +65,11 @@ class Evaluation:
     scenario: a name from :mod:`riskenv.scenarios` or a :class:`Scenario`.
     seed: first seed S (``None``: the scenario's ``seed``); episodes use S … S+K−1.
     episodes: K, episodes per row.
+    options: keyword options given to each policy that takes them
+        (:func:`riskenv.registry.accepts`), e.g. ``{"checkpoint": DIR}`` for ``ppo``;
+        an option that none of the policies takes raises, and each policy given
+        options is built once here, so that a bad value (a missing checkpoint) fails
+        before any episode runs.
     overrides: Scenario fields to replace, e.g. ``{"max_steps": 30}`` for a short run.
     workers: processes running episodes in parallel (spawned, so results do not
         depend on the parent's state); ``None`` or 1 runs them in this process (a
@@ -70,7 +80,8 @@ class Evaluation:
     backend: ``"local"`` or ``"ray"`` (:mod:`riskenv.backends`; Ray needs its extra).
     address: with ``"ray"``, the address of an existing Ray cluster.
     sweep: a grid (:class:`riskenv.sweep.Sweep`, e.g. of a sweep file) in place of
-        policies, alphas, scenario, seed and episodes, which keep their defaults;
+        policies, alphas, scenario, seed, episodes and options, which keep their
+        defaults (a sweep gives each policy its own options);
         ``overrides`` apply to each of its scenarios.
     """
 
@@ -79,6 +90,7 @@ class Evaluation:
     scenario: str | Scenario = "paper-3r2o"
     seed: int | None = None
     episodes: int = 1
+    options: Mapping[str, Any] = field(default_factory=dict)
     overrides: Mapping[str, Any] = field(default_factory=dict)
     workers: int | None = None
     render: str | None = None
@@ -91,11 +103,13 @@ class Evaluation:
         if self.sweep is None:
             self._normalise_grid()
         else:
-            defaults = {f.name: f.default for f in fields(self)}
+            defaults = {f.name: f.default if f.default is not MISSING else f.default_factory()
+                        for f in fields(self)}  # fmt: skip
             given = [name for name in GRID_FIELDS if getattr(self, name) != defaults[name]]
             if given:
                 raise ValueError(f"a sweep gives the grid; leave out {', '.join(given)}")
         object.__setattr__(self, "overrides", dict(self.overrides))
+        object.__setattr__(self, "options", dict(self.options))
         if self.workers is not None:
             check_count("workers", self.workers)
         if self.render not in (None, "human"):
@@ -126,6 +140,21 @@ class Evaluation:
         if self.seed is not None:
             check_count("seed", self.seed, low=0)
         check_count("episodes", self.episodes)
+        object.__setattr__(self, "options", dict(self.options))
+        for key in self.options:
+            if key == "alpha":
+                raise ValueError("alpha is set by alphas, not by options")
+            if not any(registry.accepts(spec, key) for spec in policies):
+                raise ValueError(f"none of the policies {', '.join(policies)} takes option {key!r}")
+        for spec in policies:
+            given = self.policy_options(spec)
+            if given:  # build it once: "PPO checkpoint '…' does not exist"
+                alpha = {"alpha": alphas[0]} if registry.accepts(spec, "alpha") else {}
+                registry.make(spec, **given, **alpha)
+
+    def policy_options(self, spec: str) -> dict[str, Any]:
+        """The :attr:`options` the policy ``spec`` takes."""
+        return {k: v for k, v in self.options.items() if registry.accepts(spec, k)}
 
     def grid(self) -> Sweep:
         """The episodes of the run: the sweep (overrides applied), or the one scenario's
@@ -138,7 +167,8 @@ class Evaluation:
         sc = sc.replace(**self.overrides) if self.overrides else sc
         first = sc.seed if self.seed is None else self.seed
         seeds = tuple(range(first, first + self.episodes))
-        return Sweep(tuple(PolicyEntry(p) for p in self.policies), (sc,), seeds, self.alphas)
+        entries = tuple(PolicyEntry(p, self.policy_options(p), label=p) for p in self.policies)
+        return Sweep(entries, (sc,), seeds, self.alphas)
 
     def resolved_scenario(self) -> Scenario:
         """The (first) scenario with the overrides applied."""
@@ -166,6 +196,7 @@ def run(
     seed: int | None = None,
     episodes: int = 1,
     *,
+    options: Mapping[str, Any] | None = None,
     overrides: Mapping[str, Any] | None = None,
     workers: int | None = None,
     out: str | os.PathLike[str] | None = None,
@@ -192,7 +223,12 @@ def run(
     the run goes on.
     """
     grid: dict[str, Any] = dict(
-        policies=policies, alphas=alphas, scenario=scenario, seed=seed, episodes=episodes
+        policies=policies,
+        alphas=alphas,
+        scenario=scenario,
+        seed=seed,
+        episodes=episodes,
+        options=options or {},
     )
     if sweep:
         grid = {"sweep": sweep if isinstance(sweep, Sweep) else sweeps.load(sweep)}
@@ -259,150 +295,11 @@ def execute(
     return Results(rows, outcomes, meta, grid.scenarios[0], scenarios=named)
 
 
-# ------------------------------------------------------------------------------- CLI
-
-
-def _alpha_arg(text: str) -> float:
-    try:
-        return check_alpha(float(text))
-    except ValueError as err:
-        message = str(err) if "alpha must" in str(err) else f"alpha must be a number, got {text!r}"
-        raise argparse.ArgumentTypeError(message) from None
-
-
-def _count_arg(name: str, low: int = 1) -> Callable[[str], int]:
-    def parse(text: str) -> int:
-        try:
-            return check_count(name, int(text), low)
-        except ValueError:
-            message = f"{name} must be an integer >= {low}, got {text!r}"
-            raise argparse.ArgumentTypeError(message) from None
-
-    return parse
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The command line of ``python -m riskenv.evaluate``."""
-    script = os.path.basename(sys.argv[0]) if sys.argv else ""
-    p = argparse.ArgumentParser(
-        prog=script if script == "riskenv-evaluate" else "python -m riskenv.evaluate",
-        description="Evaluate policies on riskenv scenarios and print the paper's table.",
-    )
-    registered = ", ".join(registry.known()) or "none"
-    options: list[tuple[str, dict[str, Any]]] = [
-        ("--policy", dict(nargs="+", metavar="NAME",
-            help=f"registered names ({registered}) or package.module:ClassName; default mpc")),
-        ("--alpha", dict(nargs="+", type=_alpha_arg, metavar="A",
-            help="risk coefficients in (0, 1), one row each; default 0.95")),
-        ("--scenario", dict(metavar="NAME",
-            help=f"presets: {', '.join(scenarios.names())}; default paper-3r2o")),
-        ("--seed", dict(type=_count_arg("seed", 0), metavar="S",
-            help="first seed; default the scenario's (7 for the paper presets)")),
-        ("--episodes", dict(type=_count_arg("episodes"), metavar="K",
-            help="episodes per row, seeds S … S+K−1; default 1")),
-        ("--sweep", dict(metavar="FILE", help="a TOML grid of policies (with options), "
-            "alphas, scenarios and seeds, instead of the five options above; see "
-            "examples/sweep.toml")),
-        ("--max-steps", dict(type=_count_arg("max-steps"), metavar="N",
-            help="override the scenario's episode limit (control steps), e.g. for a smoke test")),
-        ("--workers", dict(type=_count_arg("workers"), metavar="N",
-            help="processes (local; default 1) or CPUs of a Ray started for the run "
-            "(default all)")),
-        ("--backend", dict(choices=BACKENDS, default="local", help="processes or Ray tasks")),
-        ("--address", dict(metavar="ADDR", help="with --backend ray: an existing Ray cluster")),
-        ("--out", dict(metavar="DIR", help="append each episode to DIR/episodes.csv (and "
-            "DIR/trajectories/*.npz) as it finishes; then summary.csv and results.json")),
-        ("--resume", dict(action="store_true", help="skip the episodes DIR/episodes.csv holds")),
-        ("--overwrite", dict(action="store_true", help="replace an existing DIR/episodes.csv")),
-        ("--plot", dict(action="store_true", help="also write the figures (PNG) to --out DIR")),
-        ("--render", dict(choices=["human"], help="show the run in a window")),
-        ("--video", dict(metavar="FILE", help=f"record the run to FILE ({VIDEO_HINT})")),
-        ("--quiet", dict(action="store_true", help="no progress bar")),
-    ]  # fmt: skip
-    for flag, kwargs in options:
-        p.add_argument(flag, **kwargs)
-    return p
-
-
-def _check_files(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    """``parser.error`` (exit 2) for --plot or --resume without a usable --out DIR."""
-    for flag in ("plot", "resume"):
-        if getattr(args, flag) and args.out is None:
-            parser.error(f"--{flag} needs --out DIR, the directory of the results")
-    if args.out is None:
-        return
-    try:
-        os.makedirs(args.out, exist_ok=True)
-    except OSError as err:
-        parser.error(f"--out {args.out!r} cannot be used as a directory: {err}")
-    if not os.access(args.out, os.W_OK):
-        parser.error(f"--out {args.out!r} is not writable")
-    log = os.path.join(args.out, "episodes.csv")
-    if not (args.resume or args.overwrite) and os.path.exists(log) and os.path.getsize(log):
-        parser.error(
-            f"{log} already holds episodes: pass --resume to continue that run or "
-            "--overwrite to start afresh"
-        )
-
-
-def _config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Evaluation:
-    """The run's settings from ``args``; ``parser.error`` (exit 2) naming a bad value."""
-    flags = {"--policy": args.policy, "--alpha": args.alpha, "--scenario": args.scenario,
-             "--seed": args.seed, "--episodes": args.episodes}  # fmt: skip
-    given = [flag for flag, value in flags.items() if value is not None]
-    if args.sweep is not None and given:
-        parser.error(f"--sweep FILE gives the grid; leave out {', '.join(given)}")
-    try:
-        if args.sweep is not None:
-            grid: dict[str, Any] = {"sweep": sweeps.load(args.sweep)}
-        else:
-            grid = dict(policies=tuple(args.policy or ["mpc"]), alphas=tuple(args.alpha or [0.95]),
-                        scenario=args.scenario or "paper-3r2o", seed=args.seed,
-                        episodes=args.episodes or 1)  # fmt: skip
-        config = Evaluation(
-            **grid, overrides={} if args.max_steps is None else {"max_steps": args.max_steps},
-            workers=args.workers, render=args.render, video=args.video,
-            backend=args.backend, address=args.address,
-        )  # fmt: skip
-        if args.video is not None:
-            require_imageio()
-    except (ValueError, ImportError) as err:
-        parser.error(str(err))
-    return config
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the exit code (2 on bad arguments, via ``parser.error``).
+    """The command line (:mod:`riskenv.cli`); returns the exit code."""
+    from riskenv.cli import main as cli_main
 
-    The current directory is importable for ``module:Class`` policies, as under
-    ``python -m`` (so the installed ``riskenv-evaluate`` script finds them too).
-    """
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if os.getcwd() not in sys.path and "" not in sys.path:
-        sys.path.insert(0, os.getcwd())
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    _check_files(parser, args)
-    if args.render == "human" and importlib.util.find_spec("pygame") is None:
-        parser.error("--render human needs pygame: pip install 'riskenv[render]'")
-    config = _config(parser, args)
-    try:
-        command = shlex.join([parser.prog, *argv])
-        results = execute(config, args.out, not args.quiet, command, resume=args.resume)
-    except DatasetError as err:  # --resume of a file it cannot continue
-        parser.error(str(err))
-    except KeyboardInterrupt:
-        kept = f"; {args.out}/episodes.csv keeps the finished episodes (--resume)"
-        print(f"interrupted{kept if args.out else ''}", file=sys.stderr)
-        return 130
-    print(results.table(), flush=True)  # first, so that a failing save loses nothing
-    if args.out is not None:
-        files = results.save(args.out, plot=args.plot, episodes=False)
-        results = replace(results, files=tuple(files))
-    print_failures(results.episodes)
-    if args.out is not None:
-        print(f"ran {len(results.outcomes)} episodes; wrote to {args.out}", file=sys.stderr)
-    return 1 if any(r.error for r in results.episodes) else 0
+    return cli_main(argv)
 
 
 if __name__ == "__main__":

@@ -76,6 +76,25 @@ def test_bench_mpc_prints_a_table_and_writes_json(tmp_path):
     assert "mean ms" in done.stdout and "random-20r20o" in done.stdout
 
 
+def test_bench_ppo_prints_a_table_and_writes_json(tmp_path):
+    out = tmp_path / "ppo.json"
+    done = run("benchmarks/bench_ppo.py", "--steps", "600", "--max-steps", "4", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    result = json.loads(out.read_text())
+    assert [r["setting"] for r in result["training"]] == ["paper-3r2o", "3 presets"]
+    assert [r["slots"] for r in result["training"]] == [12, 52]
+    assert all(r["steps_per_s"] > 0 for r in result["training"])
+    assert [r["scenario"] for r in result["acting"]][:3] == [
+        "paper-3r2o",
+        "paper-5r2o",
+        "paper-5r4o",
+    ]
+    assert all(r["cycles"] == 4 and r["us_per_robot_step"] > 0 for r in result["acting"])
+    assert "µs/robot-step" in done.stdout and "steps/s" in done.stdout
+    bad = run("benchmarks/bench_ppo.py", "--steps", "0")
+    assert bad.returncode == 2 and "--steps must be >= 1, got 0" in bad.stderr
+
+
 def test_run_mpc_rejects_a_bad_alpha():
     done = run("examples/run_mpc.py", "--alpha", "1.5")
     assert done.returncode == 2 and "alpha must lie in (0, 1), got 1.5" in done.stderr

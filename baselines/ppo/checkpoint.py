@@ -1,0 +1,114 @@
+"""A PPO checkpoint on disk: a directory that holds everything acting needs.
+
+::
+
+    DIR/model.zip         the stable-baselines3 PPO model
+    DIR/checkpoint.json   format, feature config, action bound, whether observations
+                          are normalised, and how it was trained (command, seed,
+                          steps, time, library versions, last evaluation)
+    DIR/vecnormalize.pkl  VecNormalize statistics, only when trained with --normalize
+    DIR/curve.csv         the training curve (written by training)
+
+:func:`load` takes the directory (or its ``model.zip``) and fails with a ``ValueError``
+naming the path when something is missing or does not load.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecNormalize
+
+from baselines.ppo.features import FeatureConfig
+from riskenv.results import atomic_write, to_json
+
+FORMAT = "riskenv-ppo/1"
+MODEL, META, NORMALIZER, CURVE = "model.zip", "checkpoint.json", "vecnormalize.pkl", "curve.csv"
+
+
+def shipped() -> Path:
+    """The checkpoint shipped in the package (trained by ``python -m baselines.ppo train``)."""
+    return Path(str(resources.files("baselines.ppo") / "checkpoint"))
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """A loaded checkpoint: the model, its features, the frozen normaliser, its metadata."""
+
+    path: Path
+    model: PPO
+    features: FeatureConfig
+    v_max: float
+    normalizer: VecNormalize | None
+    meta: dict[str, Any]
+
+
+def save(
+    directory: str | os.PathLike[str],
+    model: PPO,
+    features: FeatureConfig,
+    v_max: float,
+    normalizer: VecNormalize | None,
+    training: dict[str, Any],
+) -> Path:
+    """Write ``model`` and its metadata to ``directory`` (each file atomically)."""
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(out / MODEL, model.save, mode="wb")
+    if normalizer is not None:
+        atomic_write(out / NORMALIZER, lambda f: pickle.dump(normalizer, f), mode="wb")
+    else:
+        (out / NORMALIZER).unlink(missing_ok=True)
+    meta = {
+        "format": FORMAT,
+        "features": features.as_dict(),
+        "v_max": v_max,
+        "normalize": normalizer is not None,
+        "training": training,
+    }
+    atomic_write(out / META, lambda f: json.dump(to_json(meta), f, indent=2))
+    return out
+
+
+def load(path: str | os.PathLike[str], device: str = "cpu") -> Checkpoint:
+    """The checkpoint at ``path`` (its directory or its ``model.zip``)."""
+    given = Path(path)
+    directory = given.parent if given.suffix == ".zip" else given
+    if not given.exists():
+        raise ValueError(f"PPO checkpoint {str(given)!r} does not exist")
+    for name in (MODEL, META):
+        if not (directory / name).is_file():
+            raise ValueError(
+                f"PPO checkpoint {str(directory)!r} has no {name}: expected a directory "
+                f"written by 'python -m baselines.ppo train' ({MODEL}, {META})"
+            )
+    try:
+        meta = json.loads((directory / META).read_text())
+        if meta.get("format") != FORMAT:
+            raise ValueError(f"format {meta.get('format')!r}, expected {FORMAT!r}")
+        features = FeatureConfig(**meta["features"])
+        v_max = float(meta["v_max"])
+        normalizer = None
+        if meta["normalize"]:
+            with open(directory / NORMALIZER, "rb") as f:
+                normalizer = pickle.load(f)
+            normalizer.training, normalizer.norm_reward = False, False  # frozen
+        model = PPO.load(directory / MODEL, device=device)
+    except Exception as err:  # a corrupt zip, bad JSON, a missing key, a pickle error…
+        raise ValueError(
+            f"PPO checkpoint {str(directory)!r} cannot be loaded: {type(err).__name__}: {err}"
+        ) from err
+    shape = model.observation_space.shape
+    if shape != (features.size,):
+        raise ValueError(
+            f"PPO checkpoint {str(directory)!r}: the model takes observations of shape "
+            f"{shape}, its features have size {features.size}"
+        )
+    return Checkpoint(directory, model, features, v_max, normalizer, meta)

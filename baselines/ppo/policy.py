@@ -1,0 +1,98 @@
+"""``PPOPolicy`` (policy name ``ppo``): a trained PPO network driving every robot.
+
+Each robot encodes its own observation into :mod:`features <baselines.ppo.features>`
+(with its own Kalman belief of the obstacles) and the one shared network maps them to
+velocity commands in the robot's goal frame, turned into world velocities, as the
+other controllers do through the harness. Commands are the network's mean
+(``deterministic=True``, the default), or a sample of its Gaussian drawn from a
+generator seeded by ``reset(env, seed)``; either way clipped into the action box, as
+stable-baselines3's ``predict`` does (and again after the rotation to world axes).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import torch
+
+from baselines.ppo import checkpoint as checkpoints
+from baselines.ppo.features import FeatureEncoder
+from riskenv import RiskNavEnv
+
+
+class PPOPolicy:
+    """Acts with a PPO checkpoint (default: the one shipped in the package).
+
+    Args:
+        checkpoint: a checkpoint directory (or its ``model.zip``); ``None`` takes
+            :func:`baselines.ppo.checkpoint.shipped`.
+        deterministic: act with the mean of the policy's Gaussian (default) or sample it.
+    """
+
+    OPTIONS = ("checkpoint", "deterministic")
+
+    def __init__(
+        self, checkpoint: str | os.PathLike[str] | None = None, deterministic: bool = True
+    ) -> None:
+        if not isinstance(deterministic, bool):
+            raise ValueError(f"deterministic must be True or False, got {deterministic!r}")
+        path = checkpoints.shipped() if checkpoint is None else checkpoint
+        self.checkpoint = checkpoints.load(path)
+        self.deterministic = deterministic
+        self._encoder: FeatureEncoder | None = None
+        self._rng = np.random.default_rng()
+        self._times: list[float] = []
+
+    @classmethod
+    def from_checkpoint(cls, loaded: checkpoints.Checkpoint, deterministic: bool = True):
+        """A policy around an already loaded (or in-training) checkpoint."""
+        policy = cls.__new__(cls)
+        policy.checkpoint, policy.deterministic = loaded, deterministic
+        policy._encoder, policy._rng, policy._times = None, np.random.default_rng(), []
+        return policy
+
+    def reset(self, env: RiskNavEnv, seed: int | None = None) -> None:
+        scenario = env.unwrapped.scenario
+        if scenario.v_max != self.checkpoint.v_max:
+            raise ValueError(
+                f"PPO checkpoint {str(self.checkpoint.path)!r} was trained for v_max "
+                f"{self.checkpoint.v_max} m/s, the scenario has v_max {scenario.v_max}"
+            )
+        self._encoder = FeatureEncoder(scenario, self.checkpoint.features)
+        self._rng = np.random.default_rng(seed)
+        self._times = []
+
+    def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        if self._encoder is None:
+            raise RuntimeError("call reset(env, seed) before act()")
+        if not observations:
+            return {}
+        start = time.perf_counter()
+        actions = self.actions(self._encoder.encode_all(observations))
+        commands = self._encoder.commands(list(observations), actions)
+        self._times.append((time.perf_counter() - start) / len(observations))
+        return commands
+
+    def actions(self, features: np.ndarray) -> np.ndarray:
+        """(K, 2) float32 goal-frame commands for (K, size) features (normalised first if
+        trained so), clipped into the action box."""
+        ckpt = self.checkpoint
+        if ckpt.normalizer is not None:
+            features = ckpt.normalizer.normalize_obs(features)
+        policy = ckpt.model.policy
+        with torch.no_grad():
+            obs = torch.as_tensor(features, dtype=torch.float32)
+            distribution = policy.get_distribution(obs).distribution
+            mean = distribution.mean.numpy()
+            std = distribution.stddev.numpy()
+        action = mean if self.deterministic else mean + std * self._rng.standard_normal(mean.shape)
+        v = ckpt.v_max
+        return np.clip(action, -v, v).astype(np.float32)
+
+    def statistics(self) -> dict[str, Any]:
+        """``solve_times_s``: network time per robot and step (features included)."""
+        return {"solve_times_s": list(self._times)}

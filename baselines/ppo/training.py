@@ -1,0 +1,258 @@
+"""Training PPO on riskenv: one network shared by every robot (parameter sharing).
+
+:func:`train` builds the vectorised env (:mod:`baselines.ppo.vec_env`: one slot per
+robot of every copy, copies of each scenario given, each copy with its own seed
+stream, so starts, goals and obstacle motion differ every episode), wraps it in a
+:class:`~baselines.ppo.vec_env.SlotMonitor` (and ``VecNormalize`` with
+``normalize=True``), and runs ``stable_baselines3.PPO``. Every ``eval_every`` steps it
+runs the current network through the same closed loop as the harness on validation
+seeds (``EVAL_SEED`` onward, apart from the harness's 7 …) and keeps the best as the
+checkpoint in ``out``; ``out/last`` holds the newest one, ``out/curve.csv`` the curve.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from dataclasses import asdict, dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+
+from baselines.ppo import checkpoint as checkpoints
+from baselines.ppo.features import FeatureConfig
+from baselines.ppo.policy import PPOPolicy
+from baselines.ppo.vec_env import RobotSlotsVecEnv, SlotMonitor
+from riskenv import RiskNavEnv, Scenario, scenarios
+from riskenv.checks import is_integer, is_number
+from riskenv.results import atomic_write
+
+EVAL_SEED = 1_000_000  # validation seeds: far from the harness's 7 … 106
+CURVE_FIELDS = ("timesteps", "wall_time_s", "success_rate", "collision_rate", "mean_time_s")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Settings of a training run (documented defaults; a checkpoint stores them all).
+
+    scenarios: scenario names to train on; ``copies`` copies of each run side by side.
+    eval_scenario: where the periodic evaluation runs (``None``: the first scenario).
+    timesteps: total robot-steps (SB3's ``total_timesteps``; one per slot and step).
+    seed: seeds PPO (torch, numpy) and, through ``VecEnv.seed``, every copy's stream.
+    n_steps, batch_size, n_epochs, learning_rate, gamma, gae_lambda, clip_range,
+    ent_coef, log_std_init, net_arch: PPO's hyperparameters (n_steps per slot;
+        batch_size at most the rollout, n_steps × slots, and capped to it).
+    normalize: ``VecNormalize`` the observations (statistics saved, loaded frozen).
+    scale_reward: divide rewards by the running std of the discounted return
+        (``VecNormalize``'s reward scaling; a collision costs 10 per step while the
+        whole run to the goal earns about 18, and unscaled returns swamp the critic).
+        Acting does not need it, so nothing is saved.
+    eval_every / eval_episodes: steps between evaluations, episodes per evaluation.
+    single_agent: train on ``riskenv/SingleRobotNav-v0`` (one ego robot, the others
+        driven by ``others``) instead of every robot at once.
+    """
+
+    scenarios: tuple[str, ...] = ("paper-3r2o",)
+    eval_scenario: str | None = None
+    timesteps: int = 2_000_000
+    seed: int = 0
+    copies: int = 8
+    n_steps: int = 256
+    batch_size: int = 1024
+    n_epochs: int = 10
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    log_std_init: float = -0.5
+    net_arch: tuple[int, ...] = (128, 128)
+    normalize: bool = False
+    scale_reward: bool = True
+    eval_every: int = 100_000
+    eval_episodes: int = 20
+    single_agent: bool = False
+    others: str = "rvo"
+    features: FeatureConfig = field(default_factory=FeatureConfig)
+
+    def __post_init__(self) -> None:
+        names = (self.scenarios,) if isinstance(self.scenarios, str) else tuple(self.scenarios)
+        if not names:
+            raise ValueError("give at least one scenario to train on")
+        for name in (*names, *([self.eval_scenario] if self.eval_scenario else [])):
+            scenarios.get(name)  # "unknown scenario 'x'; known scenarios: …"
+        object.__setattr__(self, "scenarios", names)
+        object.__setattr__(self, "net_arch", tuple(self.net_arch))
+        for key in ("timesteps", "copies", "n_steps", "batch_size", "n_epochs", "eval_every",
+                    "eval_episodes"):  # fmt: skip
+            value = getattr(self, key)
+            if not (is_integer(value) and value >= 1):
+                raise ValueError(f"{key} must be an integer >= 1, got {value!r}")
+        if not (is_integer(self.seed) and self.seed >= 0):
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        for key in ("learning_rate", "gamma", "gae_lambda", "clip_range"):
+            value = getattr(self, key)
+            if not (is_number(value) and 0 < value <= (1 if key != "learning_rate" else 1.0)):
+                raise ValueError(f"{key} must be a number in (0, 1], got {value!r}")
+        if not all(is_integer(n) and n >= 1 for n in self.net_arch) or not self.net_arch:
+            raise ValueError(f"net_arch must be layer widths >= 1, got {self.net_arch!r}")
+
+    @property
+    def evaluated_on(self) -> str:
+        """The scenario of the periodic evaluation."""
+        return self.eval_scenario or self.scenarios[0]
+
+
+def make_vec_env(config: TrainConfig) -> VecEnv:
+    """The monitored training env of ``config`` (not yet seeded, not normalised)."""
+    if config.single_agent:
+        from baselines.ppo.single import make_single_agent_vec_env
+
+        return make_single_agent_vec_env(config)
+    copies = [scenarios.get(n) for n in config.scenarios for _ in range(config.copies)]
+    return SlotMonitor(RobotSlotsVecEnv(copies, config.features))
+
+
+def evaluate_policy(policy: PPOPolicy, scenario: Scenario, seeds: range) -> dict[str, float]:
+    """Success rate, collision rate (episodes with any) and mean time to finish (s)."""
+    success, collided, times = [], [], []
+    for seed in seeds:
+        env = RiskNavEnv(scenario)
+        obs, _ = env.reset(seed=seed)
+        policy.reset(env, seed)
+        while env.agents:
+            obs, *_ = env.step(policy.act({a: obs[a] for a in env.agents}))
+        m = env.episode_metrics()
+        success.append(m.success)
+        collided.append(m.collisions > 0)
+        if m.success:
+            times.append(m.time_to_finish_s)
+    return {
+        "success_rate": float(np.mean(success)),
+        "collision_rate": float(np.mean(collided)),
+        "mean_time_s": float(np.mean(times)) if times else float("nan"),
+    }
+
+
+def versions() -> dict[str, str]:
+    """Versions of the libraries a checkpoint depends on."""
+    names = ("riskenv", "stable-baselines3", "torch", "gymnasium", "pettingzoo", "numpy", "pymunk")
+    found = {}
+    for name in names:
+        try:
+            found[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:  # pragma: no cover - a source checkout
+            found[name] = "not installed"
+    return found
+
+
+class EvalAndCheckpoint(BaseCallback):
+    """Every ``config.eval_every`` steps: evaluate, append to the curve, save last and best."""
+
+    def __init__(self, config: TrainConfig, out: Path, command: str) -> None:
+        super().__init__()
+        self.config, self.out, self.command = config, out, command
+        self.scenario = scenarios.get(config.evaluated_on)
+        self.seeds = range(EVAL_SEED, EVAL_SEED + config.eval_episodes)
+        self.best = -1.0
+        self.next_eval = config.eval_every
+        self.started = time.perf_counter()
+        self.curve: list[dict[str, float]] = []
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.next_eval:
+            self.next_eval += self.config.eval_every
+            self.evaluate()
+        return True
+
+    def _on_training_end(self) -> None:
+        if not self.curve or self.curve[-1]["timesteps"] != self.num_timesteps:
+            self.evaluate()
+
+    def evaluate(self) -> dict[str, float]:
+        loaded = self._checkpoint()
+        result = evaluate_policy(PPOPolicy.from_checkpoint(loaded), self.scenario, self.seeds)
+        point = {"timesteps": self.num_timesteps,
+                 "wall_time_s": time.perf_counter() - self.started, **result}  # fmt: skip
+        self.curve.append(point)
+        for key, value in result.items():
+            self.logger.record(f"eval/{key}", value)
+        self._write_curve()
+        self._save(self.out / "last", point)
+        if result["success_rate"] > self.best:
+            self.best = result["success_rate"]
+            self._save(self.out, point)
+        return point
+
+    def _checkpoint(self) -> checkpoints.Checkpoint:
+        normalizer = self._normalizer()
+        v_max = float(self.model.action_space.high[0])
+        features = self.config.features
+        return checkpoints.Checkpoint(self.out, self.model, features, v_max, normalizer, {})
+
+    def _save(self, directory: Path, point: dict[str, float]) -> None:
+        training = {
+            "command": self.command,
+            "config": asdict(self.config),
+            "timesteps": self.num_timesteps,
+            "wall_time_s": round(time.perf_counter() - self.started, 1),
+            "cpus": torch.get_num_threads(),
+            "versions": versions(),
+            "evaluation": {"scenario": self.config.evaluated_on,
+                           "seeds": [self.seeds.start, self.seeds.stop - 1], **point},
+        }  # fmt: skip
+        normalizer = self._normalizer()
+        v_max = float(self.model.action_space.high[0])
+        checkpoints.save(directory, self.model, self.config.features, v_max, normalizer, training)
+
+    def _normalizer(self) -> VecNormalize | None:
+        """The observation normaliser acting needs (none when only rewards are scaled)."""
+        return self.model.get_vec_normalize_env() if self.config.normalize else None
+
+    def _write_curve(self) -> None:
+        def write(f: Any) -> None:
+            writer = csv.DictWriter(f, CURVE_FIELDS)
+            writer.writeheader()
+            writer.writerows({k: p[k] for k in CURVE_FIELDS} for p in self.curve)
+
+        atomic_write(self.out / checkpoints.CURVE, write)
+
+
+def train(
+    config: TrainConfig,
+    out: str | Path,
+    command: str = "",
+    progress: bool = True,
+    tensorboard: str | Path | None = None,
+) -> Path:
+    """Train with ``config``; the best checkpoint goes to ``out`` (see the module doc)."""
+    out = Path(out)
+    torch.set_num_threads(1)  # a 128-wide MLP: threads cost more than they give
+    env = make_vec_env(config)
+    if config.normalize or config.scale_reward:
+        env = VecNormalize(env, norm_obs=config.normalize, norm_reward=config.scale_reward,
+                           gamma=config.gamma)  # fmt: skip
+    model = PPO(
+        "MlpPolicy", env, seed=config.seed, device="cpu",
+        n_steps=config.n_steps, n_epochs=config.n_epochs,
+        batch_size=min(config.batch_size, config.n_steps * env.num_envs),
+        learning_rate=config.learning_rate, gamma=config.gamma, gae_lambda=config.gae_lambda,
+        clip_range=config.clip_range, ent_coef=config.ent_coef,
+        policy_kwargs={"net_arch": list(config.net_arch), "log_std_init": config.log_std_init},
+        tensorboard_log=None if tensorboard is None else str(tensorboard), verbose=0,
+    )  # fmt: skip
+    callback = EvalAndCheckpoint(config, out, command)
+    try:
+        model.learn(config.timesteps, callback=CallbackList([callback]), progress_bar=progress)
+    finally:
+        env.close()
+    from baselines.ppo.plots import plot_curve
+
+    plot_curve(out / checkpoints.CURVE, out / "curve.png")
+    return out

@@ -1,0 +1,170 @@
+"""The command line of the harness, ``python -m riskenv.evaluate`` (``riskenv-evaluate``).
+
+Parses and checks the options (``parser.error``, exit 2, naming a bad value), then
+runs :func:`riskenv.evaluate.execute`; see :mod:`riskenv.evaluate` for the exit codes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import shlex
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from typing import Any
+
+from riskenv import registry, scenarios
+from riskenv import sweep as sweeps
+from riskenv.backends import BACKENDS, VIDEO_HINT, require_imageio
+from riskenv.episodes import check_alpha, check_count
+from riskenv.evaluate import Evaluation, execute
+from riskenv.report import DatasetError, print_failures
+
+
+def _alpha_arg(text: str) -> float:
+    try:
+        return check_alpha(float(text))
+    except ValueError as err:
+        message = str(err) if "alpha must" in str(err) else f"alpha must be a number, got {text!r}"
+        raise argparse.ArgumentTypeError(message) from None
+
+
+def _count_arg(name: str, low: int = 1) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            return check_count(name, int(text), low)
+        except ValueError:
+            message = f"{name} must be an integer >= {low}, got {text!r}"
+            raise argparse.ArgumentTypeError(message) from None
+
+    return parse
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m riskenv.evaluate``."""
+    script = os.path.basename(sys.argv[0]) if sys.argv else ""
+    p = argparse.ArgumentParser(
+        prog=script if script == "riskenv-evaluate" else "python -m riskenv.evaluate",
+        description="Evaluate policies on riskenv scenarios and print the paper's table.",
+    )
+    registered = ", ".join(registry.known()) or "none"
+    options: list[tuple[str, dict[str, Any]]] = [
+        ("--policy", dict(nargs="+", metavar="NAME",
+            help=f"registered names ({registered}) or package.module:ClassName; default mpc")),
+        ("--alpha", dict(nargs="+", type=_alpha_arg, metavar="A",
+            help="risk coefficients in (0, 1), one row each; default 0.95")),
+        ("--scenario", dict(metavar="NAME",
+            help=f"presets: {', '.join(scenarios.names())}; default paper-3r2o")),
+        ("--seed", dict(type=_count_arg("seed", 0), metavar="S",
+            help="first seed; default the scenario's (7 for the paper presets)")),
+        ("--episodes", dict(type=_count_arg("episodes"), metavar="K",
+            help="episodes per row, seeds S … S+K−1; default 1")),
+        ("--checkpoint", dict(metavar="PATH", help="for the policies that load one (ppo): "
+            "the checkpoint directory; default the checkpoint shipped in the package")),
+        ("--sweep", dict(metavar="FILE", help="a TOML grid of policies (with options), "
+            "alphas, scenarios and seeds, instead of the five options above; see "
+            "examples/sweep.toml")),
+        ("--max-steps", dict(type=_count_arg("max-steps"), metavar="N",
+            help="override the scenario's episode limit (control steps), e.g. for a smoke test")),
+        ("--workers", dict(type=_count_arg("workers"), metavar="N",
+            help="processes (local; default 1) or CPUs of a Ray started for the run "
+            "(default all)")),
+        ("--backend", dict(choices=BACKENDS, default="local", help="processes or Ray tasks")),
+        ("--address", dict(metavar="ADDR", help="with --backend ray: an existing Ray cluster")),
+        ("--out", dict(metavar="DIR", help="append each episode to DIR/episodes.csv (and "
+            "DIR/trajectories/*.npz) as it finishes; then summary.csv and results.json")),
+        ("--resume", dict(action="store_true", help="skip the episodes DIR/episodes.csv holds")),
+        ("--overwrite", dict(action="store_true", help="replace an existing DIR/episodes.csv")),
+        ("--plot", dict(action="store_true", help="also write the figures (PNG) to --out DIR")),
+        ("--render", dict(choices=["human"], help="show the run in a window")),
+        ("--video", dict(metavar="FILE", help=f"record the run to FILE ({VIDEO_HINT})")),
+        ("--quiet", dict(action="store_true", help="no progress bar")),
+    ]  # fmt: skip
+    for flag, kwargs in options:
+        p.add_argument(flag, **kwargs)
+    return p
+
+
+def _check_files(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """``parser.error`` (exit 2) for --plot or --resume without a usable --out DIR."""
+    for flag in ("plot", "resume"):
+        if getattr(args, flag) and args.out is None:
+            parser.error(f"--{flag} needs --out DIR, the directory of the results")
+    if args.out is None:
+        return
+    try:
+        os.makedirs(args.out, exist_ok=True)
+    except OSError as err:
+        parser.error(f"--out {args.out!r} cannot be used as a directory: {err}")
+    if not os.access(args.out, os.W_OK):
+        parser.error(f"--out {args.out!r} is not writable")
+    log = os.path.join(args.out, "episodes.csv")
+    if not (args.resume or args.overwrite) and os.path.exists(log) and os.path.getsize(log):
+        parser.error(
+            f"{log} already holds episodes: pass --resume to continue that run or "
+            "--overwrite to start afresh"
+        )
+
+
+def _config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Evaluation:
+    """The run's settings from ``args``; ``parser.error`` (exit 2) naming a bad value."""
+    flags = {"--policy": args.policy, "--alpha": args.alpha, "--scenario": args.scenario,
+             "--seed": args.seed, "--episodes": args.episodes,
+             "--checkpoint": args.checkpoint}  # fmt: skip
+    given = [flag for flag, value in flags.items() if value is not None]
+    if args.sweep is not None and given:
+        parser.error(f"--sweep FILE gives the grid; leave out {', '.join(given)}")
+    try:
+        if args.sweep is not None:
+            grid: dict[str, Any] = {"sweep": sweeps.load(args.sweep)}
+        else:
+            options = {} if args.checkpoint is None else {"checkpoint": args.checkpoint}
+            grid = dict(policies=tuple(args.policy or ["mpc"]), alphas=tuple(args.alpha or [0.95]),
+                        scenario=args.scenario or "paper-3r2o", seed=args.seed,
+                        episodes=args.episodes or 1, options=options)  # fmt: skip
+        config = Evaluation(
+            **grid, overrides={} if args.max_steps is None else {"max_steps": args.max_steps},
+            workers=args.workers, render=args.render, video=args.video,
+            backend=args.backend, address=args.address,
+        )  # fmt: skip
+        if args.video is not None:
+            require_imageio()
+    except (ValueError, ImportError) as err:
+        parser.error(str(err))
+    return config
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (2 on bad arguments, via ``parser.error``).
+
+    The current directory is importable for ``module:Class`` policies, as under
+    ``python -m`` (so the installed ``riskenv-evaluate`` script finds them too).
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if os.getcwd() not in sys.path and "" not in sys.path:
+        sys.path.insert(0, os.getcwd())
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    _check_files(parser, args)
+    if args.render == "human" and importlib.util.find_spec("pygame") is None:
+        parser.error("--render human needs pygame: pip install 'riskenv[render]'")
+    config = _config(parser, args)
+    try:
+        command = shlex.join([parser.prog, *argv])
+        results = execute(config, args.out, not args.quiet, command, resume=args.resume)
+    except DatasetError as err:  # --resume of a file it cannot continue
+        parser.error(str(err))
+    except KeyboardInterrupt:
+        kept = f"; {args.out}/episodes.csv keeps the finished episodes (--resume)"
+        print(f"interrupted{kept if args.out else ''}", file=sys.stderr)
+        return 130
+    print(results.table(), flush=True)  # first, so that a failing save loses nothing
+    if args.out is not None:
+        files = results.save(args.out, plot=args.plot, episodes=False)
+        results = replace(results, files=tuple(files))
+    print_failures(results.episodes)
+    if args.out is not None:
+        print(f"ran {len(results.outcomes)} episodes; wrote to {args.out}", file=sys.stderr)
+    return 1 if any(r.error for r in results.episodes) else 0

@@ -1,0 +1,162 @@
+"""PPOPolicy: the shipped checkpoint acts well-formed and reproducibly; bad paths are named."""
+
+import json
+import re
+import shutil
+
+import numpy as np
+import pytest
+
+import riskenv
+from baselines.ppo import checkpoint as checkpoints
+from baselines.ppo.policy import PPOPolicy
+from riskenv import evaluate, registry
+
+SHIPPED = checkpoints.shipped()
+
+
+@pytest.fixture(scope="module")
+def shipped_policy():
+    return PPOPolicy()
+
+
+def actions_of(policy, scenario, seed, steps=25):
+    env = riskenv.parallel_env(scenario)
+    obs, _ = env.reset(seed=seed)
+    policy.reset(env, seed)
+    taken = []
+    for _ in range(steps):
+        actions = policy.act(obs)
+        taken.append(np.stack([actions[a] for a in sorted(actions)]))
+        obs, *_ = env.step(actions)
+    return np.stack(taken), env
+
+
+def test_the_package_ships_a_checkpoint_with_how_it_was_trained():
+    meta = json.loads((SHIPPED / checkpoints.META).read_text())
+    training = meta["training"]
+    assert training["command"].startswith("python -m baselines.ppo train")
+    assert "--seed" in training["command"] and training["config"]["seed"] >= 0
+    assert {"torch", "stable-baselines3", "numpy", "pymunk"} <= set(training["versions"])
+    assert (SHIPPED / checkpoints.CURVE).is_file() and (SHIPPED / "curve.png").is_file()
+
+
+def test_ppo_is_registered_and_defaults_to_the_shipped_checkpoint(shipped_policy):
+    assert registry.known()["ppo"] == "baselines.ppo.policy:PPOPolicy"
+    assert shipped_policy.checkpoint.path == SHIPPED
+    assert registry.accepts("ppo", "checkpoint") and not registry.accepts("ppo", "alpha")
+
+
+@pytest.mark.parametrize("scenario", ["paper-3r2o", "paper-5r4o", "circle-8"])
+def test_shipped_actions_have_the_right_shape_and_lie_in_the_box(shipped_policy, scenario):
+    taken, env = actions_of(shipped_policy, scenario, seed=7)
+    box = env.action_space("robot_0")
+    assert taken.shape[1:] == (env.scenario.n_robots, 2) and taken.dtype == np.float32
+    assert np.all(taken >= box.low) and np.all(taken <= box.high)
+    assert np.abs(taken).max() > 0.1  # it drives
+
+
+def test_the_same_seed_gives_the_same_actions(shipped_policy):
+    first, _ = actions_of(shipped_policy, "paper-3r2o", seed=11)
+    np.testing.assert_array_equal(first, actions_of(PPOPolicy(), "paper-3r2o", seed=11)[0])
+
+
+def test_sampled_actions_follow_the_reset_seed():
+    policy = PPOPolicy(deterministic=False)
+    first, _ = actions_of(policy, "paper-3r2o", seed=3, steps=5)
+    np.testing.assert_array_equal(first, actions_of(policy, "paper-3r2o", seed=3, steps=5)[0])
+    assert not np.array_equal(first, actions_of(policy, "paper-3r2o", seed=4, steps=5)[0])
+
+
+def test_statistics_report_the_time_per_robot_and_step(shipped_policy):
+    actions_of(shipped_policy, "paper-3r2o", seed=7, steps=4)
+    times = shipped_policy.statistics()["solve_times_s"]
+    assert len(times) == 4 and all(0 < t < 1 for t in times)
+
+
+def test_a_checkpoint_for_another_speed_is_refused(shipped_policy):
+    env = riskenv.parallel_env("paper-3r2o", v_max=2.0)
+    env.reset(seed=0)
+    with pytest.raises(
+        ValueError, match=re.escape("trained for v_max 1.0 m/s, the scenario has v_max 2.0")
+    ):
+        shipped_policy.reset(env, 0)
+
+
+def test_act_before_reset_is_refused():
+    with pytest.raises(RuntimeError, match=r"call reset\(env, seed\) before act"):
+        PPOPolicy().act({"robot_0": np.zeros(3)})
+
+
+def test_bad_options_are_named(tmp_path):
+    with pytest.raises(ValueError, match="deterministic must be True or False, got 'yes'"):
+        PPOPolicy(deterministic="yes")
+
+
+# ------------------------------------------------------------- bad checkpoints
+
+
+def copy_of_shipped(tmp_path):
+    return shutil.copytree(SHIPPED, tmp_path / "ckpt")
+
+
+def test_a_missing_checkpoint_names_the_path(tmp_path):
+    missing = tmp_path / "nowhere"
+    with pytest.raises(ValueError, match=re.escape(f"PPO checkpoint '{missing}' does not exist")):
+        PPOPolicy(checkpoint=missing)
+
+
+def test_a_directory_without_a_model_names_what_is_missing(tmp_path):
+    with pytest.raises(ValueError, match=re.escape(f"'{tmp_path}' has no model.zip")):
+        PPOPolicy(checkpoint=tmp_path)
+
+
+def test_a_corrupt_model_names_the_path(tmp_path):
+    ckpt = copy_of_shipped(tmp_path)
+    (ckpt / checkpoints.MODEL).write_bytes(b"not a zip file")
+    with pytest.raises(ValueError, match=re.escape(f"PPO checkpoint '{ckpt}' cannot be loaded")):
+        PPOPolicy(checkpoint=ckpt / checkpoints.MODEL)  # the model.zip path works too
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda meta: "{not json", "JSONDecodeError"),
+        (lambda meta: json.dumps({**meta, "format": "other/9"}), "format 'other/9'"),
+        (lambda meta: json.dumps({k: v for k, v in meta.items() if k != "v_max"}), "v_max"),
+        (
+            lambda meta: json.dumps(
+                {**meta, "features": {**meta["features"], "nearest_robots": 1}}
+            ),
+            "the model takes observations of shape",
+        ),
+    ],
+)
+def test_a_corrupt_or_mismatched_checkpoint_json_names_the_path(tmp_path, edit, message):
+    ckpt = copy_of_shipped(tmp_path)
+    meta = json.loads((ckpt / checkpoints.META).read_text())
+    (ckpt / checkpoints.META).write_text(edit(meta))
+    with pytest.raises(ValueError, match=re.escape(f"PPO checkpoint '{ckpt}'")) as err:
+        PPOPolicy(checkpoint=ckpt)
+    assert message in str(err.value)
+
+
+def test_the_harness_cli_names_a_missing_checkpoint(tmp_path, capsys):
+    missing = tmp_path / "gone"
+    with pytest.raises(SystemExit) as exited:
+        evaluate.main(["--policy", "ppo", "--checkpoint", str(missing)])
+    assert exited.value.code == 2
+    assert f"PPO checkpoint '{missing}' does not exist" in capsys.readouterr().err
+
+
+def test_a_checkpoint_no_policy_takes_is_refused(capsys):
+    with pytest.raises(SystemExit):
+        evaluate.main(["--policy", "mpc", "rvo", "--checkpoint", "x"])
+    assert "none of the policies mpc, rvo takes option 'checkpoint'" in capsys.readouterr().err
+
+
+def test_the_harness_runs_ppo_beside_a_policy_without_a_checkpoint(tmp_path):
+    results = evaluate.run(["ppo", "rvo"], options={"checkpoint": str(SHIPPED)},
+                           overrides={"max_steps": 5})  # fmt: skip
+    assert [row["policy"] for row in results.rows] == ["ppo", "rvo"]
+    assert not any(r.error for r in results.episodes)

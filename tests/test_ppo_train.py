@@ -1,0 +1,95 @@
+"""Training end to end: a smoke run writes a checkpoint that acts through the harness."""
+
+import json
+
+import numpy as np
+import pytest
+
+from baselines.ppo import checkpoint as checkpoints
+from baselines.ppo.__main__ import main as ppo_main
+from baselines.ppo.policy import PPOPolicy
+from baselines.ppo.training import TrainConfig, train
+from riskenv import evaluate
+
+TINY = dict(copies=1, n_steps=64, batch_size=96, n_epochs=1, net_arch=(16,), eval_episodes=1)
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    """A 3000-step run on paper-3r2o, evaluated every 1500 steps."""
+    out = tmp_path_factory.mktemp("smoke")
+    config = TrainConfig(scenarios=("paper-3r2o",), timesteps=3000, eval_every=1500, **TINY)
+    train(config, out, command="smoke", progress=False)
+    return out
+
+
+def test_a_smoke_run_writes_a_checkpoint_with_how_it_was_trained(smoke):
+    for name in ("model.zip", "checkpoint.json", "curve.csv", "curve.png", "last/model.zip"):
+        assert (smoke / name).is_file(), name
+    assert (smoke / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    meta = json.loads((smoke / "checkpoint.json").read_text())
+    assert meta["format"] == checkpoints.FORMAT and meta["normalize"] is False
+    training = meta["training"]
+    assert training["command"] == "smoke" and training["config"]["seed"] == 0
+    assert {"torch", "stable-baselines3", "riskenv"} <= set(training["versions"])
+    curve = (smoke / "curve.csv").read_text().splitlines()
+    steps = [int(line.split(",")[0]) for line in curve[1:]]
+    assert curve[0].startswith("timesteps,") and steps == sorted(steps) and steps[0] >= 1500
+    assert meta["training"]["evaluation"]["scenario"] == "paper-3r2o"
+
+
+def test_the_smoke_checkpoint_acts_through_the_harness(smoke):
+    results = evaluate.run(["ppo"], options={"checkpoint": str(smoke)}, episodes=2,
+                           overrides={"max_steps": 15})  # fmt: skip
+    assert [row["policy"] for row in results.rows] == ["ppo"]
+    assert len(results.episodes) == 2 and not any(r.error for r in results.episodes)
+    assert results.meta["options"] == {"ppo": {"checkpoint": str(smoke)}}
+
+
+def test_the_harness_cli_takes_a_checkpoint(smoke, capsys):
+    code = evaluate.main(["--policy", "ppo", "--checkpoint", str(smoke), "--max-steps", "5",
+                          "--quiet"])  # fmt: skip
+    assert code == 0 and "| ppo " in capsys.readouterr().out
+
+
+def test_training_reproduces_with_its_seed(smoke, tmp_path):
+    config = TrainConfig(scenarios=("paper-3r2o",), timesteps=3000, eval_every=1500, **TINY)
+    train(config, tmp_path, command="again", progress=False)
+    first, again = PPOPolicy(smoke).checkpoint.model, PPOPolicy(tmp_path).checkpoint.model
+    for a, b in zip(first.policy.parameters(), again.policy.parameters(), strict=True):
+        np.testing.assert_array_equal(a.detach().numpy(), b.detach().numpy())
+
+
+def test_the_cli_trains_the_single_agent_view_with_normalisation(tmp_path):
+    out = tmp_path / "single"
+    code = ppo_main(["train", "--single-agent", "--normalize", "--scenario", "paper-3r2o",
+                     "--timesteps", "1200", "--copies", "2", "--eval-every", "1200",
+                     "--eval-episodes", "1", "--seed", "3", "--out", str(out), "--quiet"])  # fmt: skip
+    assert code == 0 and (out / checkpoints.NORMALIZER).is_file()
+    loaded = checkpoints.load(out)
+    assert loaded.normalizer is not None and loaded.normalizer.training is False
+    assert loaded.meta["training"]["config"]["single_agent"] is True
+    results = evaluate.run(["ppo"], options={"checkpoint": str(out)}, overrides={"max_steps": 5})
+    assert not results.episodes[0].error
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--scenario", "nowhere"], "unknown scenario 'nowhere'"),
+        (["--timesteps", "0"], "timesteps must be an integer >= 1, got 0"),
+        (["--copies", "-2"], "copies must be an integer >= 1, got -2"),
+        (["--seed", "-1"], "seed must be an integer >= 0, got -1"),
+    ],
+)
+def test_bad_training_arguments_exit_2_naming_the_value(argv, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exited:
+        ppo_main(["train", "--out", str(tmp_path / "x"), *argv])
+    assert exited.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_an_out_that_is_a_file_is_refused(tmp_path, capsys):
+    (tmp_path / "file").write_text("")
+    with pytest.raises(SystemExit):
+        ppo_main(["train", "--out", str(tmp_path / "file")])
+    assert "exists and is not a directory" in capsys.readouterr().err
