@@ -152,7 +152,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--render human needs pygame: pip install 'riskenv[render]'")
     config = _config(parser, args)
     try:
-        command = shlex.join([parser.prog, *argv])
+        command = f"{parser.prog} {shlex.join(argv)}".rstrip()
         results = execute(config, args.out, not args.quiet, command, resume=args.resume)
     except DatasetError as err:  # --resume of a file it cannot continue
         parser.error(str(err))

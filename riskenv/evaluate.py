@@ -140,7 +140,9 @@ class Evaluation:
         if self.seed is not None:
             check_count("seed", self.seed, low=0)
         check_count("episodes", self.episodes)
-        object.__setattr__(self, "options", dict(self.options))
+        paths = {k: os.fspath(v) if isinstance(v, os.PathLike) else v
+                 for k, v in self.options.items()}  # fmt: skip
+        object.__setattr__(self, "options", paths)  # JSON-ready: a Path becomes its str
         for key in self.options:
             if key == "alpha":
                 raise ValueError("alpha is set by alphas, not by options")
@@ -167,7 +169,7 @@ class Evaluation:
         sc = sc.replace(**self.overrides) if self.overrides else sc
         first = sc.seed if self.seed is None else self.seed
         seeds = tuple(range(first, first + self.episodes))
-        entries = tuple(PolicyEntry(p, self.policy_options(p), label=p) for p in self.policies)
+        entries = tuple(PolicyEntry(p, self.policy_options(p)) for p in self.policies)
         return Sweep(entries, (sc,), seeds, self.alphas)
 
     def resolved_scenario(self) -> Scenario:

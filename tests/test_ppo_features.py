@@ -17,7 +17,7 @@ from controllers.belief import BeliefConfig
 SC = riskenv.Scenario()  # 10 m × 10 m, R_robot 0.25, R_obs 0.35, v_max 1
 
 
-def test_the_default_features_have_53_entries_and_a_loose_box():
+def test_the_default_features_have_52_entries_and_a_loose_box():
     config = FeatureConfig()
     assert config.size == 4 + 2 + 4 + 6 * (3 + 4) == 52
     space = config.space()
@@ -113,7 +113,7 @@ def test_features_are_turned_into_the_goal_frame():
     np.testing.assert_allclose(out[10:16], [0.0, -1 / 3, 0.0, 0.3, 0.4 / 3, 1.0], atol=1e-7)
 
 
-def test_a_robot_on_its_goal_has_a_zero_goal_direction():
+def test_a_robot_on_its_goal_reads_zero_distance_in_the_world_frame():
     at = np.array([5.0, 5.0])
     out = features(at, np.zeros(2), at, np.zeros((0, 2)), np.zeros((0, 2)),
                    np.zeros((0, 2)), np.zeros((0, 2)), SC, FeatureConfig())  # fmt: skip

@@ -5,10 +5,11 @@ import json
 import numpy as np
 import pytest
 
+import riskenv
 from baselines.ppo import checkpoint as checkpoints
 from baselines.ppo.__main__ import main as ppo_main
 from baselines.ppo.policy import PPOPolicy
-from baselines.ppo.training import TrainConfig, train
+from baselines.ppo.training import EvalAndCheckpoint, TrainConfig, train
 from riskenv import evaluate
 
 TINY = dict(copies=1, n_steps=64, batch_size=96, n_epochs=1, net_arch=(16,), eval_episodes=1)
@@ -41,15 +42,23 @@ def test_a_smoke_run_writes_a_checkpoint_with_how_it_was_trained(smoke):
 def test_the_smoke_checkpoint_acts_through_the_harness(smoke):
     results = evaluate.run(["ppo"], options={"checkpoint": str(smoke)}, episodes=2,
                            overrides={"max_steps": 15})  # fmt: skip
-    assert [row["policy"] for row in results.rows] == ["ppo"]
+    label = f'ppo[checkpoint="{smoke}"]'  # another checkpoint is another row
+    assert [row["policy"] for row in results.rows] == [label]
     assert len(results.episodes) == 2 and not any(r.error for r in results.episodes)
-    assert results.meta["options"] == {"ppo": {"checkpoint": str(smoke)}}
+    assert results.meta["options"] == {label: {"checkpoint": str(smoke)}}
+
+
+def test_a_checkpoint_path_object_is_recorded_as_its_string(smoke, tmp_path):
+    results = evaluate.run(["ppo"], options={"checkpoint": smoke}, out=tmp_path,
+                           overrides={"max_steps": 3})  # fmt: skip
+    assert (tmp_path / "results.json").is_file()
+    assert results.rows[0]["policy"] == f'ppo[checkpoint="{smoke}"]'
 
 
 def test_the_harness_cli_takes_a_checkpoint(smoke, capsys):
     code = evaluate.main(["--policy", "ppo", "--checkpoint", str(smoke), "--max-steps", "5",
                           "--quiet"])  # fmt: skip
-    assert code == 0 and "| ppo " in capsys.readouterr().out
+    assert code == 0 and f'| ppo[checkpoint="{smoke}"] |' in capsys.readouterr().out
 
 
 def test_training_reproduces_with_its_seed(smoke, tmp_path):
@@ -80,6 +89,11 @@ def test_the_cli_trains_the_single_agent_view_with_normalisation(tmp_path):
         (["--timesteps", "0"], "timesteps must be an integer >= 1, got 0"),
         (["--copies", "-2"], "copies must be an integer >= 1, got -2"),
         (["--seed", "-1"], "seed must be an integer >= 0, got -1"),
+        (["--single-agent", "--others", "nosuch"], "unknown policy 'nosuch'"),
+        (
+            ["--scenario", "paper-3r2o", "--eval-scenario", "crossing", "--batch-size", "0"],
+            "batch_size must be an integer >= 1, got 0",
+        ),
     ],
 )
 def test_bad_training_arguments_exit_2_naming_the_value(argv, message, tmp_path, capsys):
@@ -93,3 +107,21 @@ def test_an_out_that_is_a_file_is_refused(tmp_path, capsys):
     with pytest.raises(SystemExit):
         ppo_main(["train", "--out", str(tmp_path / "file")])
     assert "exists and is not a directory" in capsys.readouterr().err
+
+
+def test_scenarios_with_different_speeds_are_refused_up_front(monkeypatch):
+    fast = riskenv.scenarios.get("paper-3r2o").replace(name="fast-3r2o", v_max=2.0)
+    monkeypatch.setitem(riskenv.scenarios._PRESETS, "fast-3r2o", lambda: fast)
+    with pytest.raises(ValueError, match="every scenario must share one v_max"):
+        TrainConfig(scenarios=("paper-3r2o", "fast-3r2o"))
+
+
+def test_evaluations_happen_once_per_crossing_even_below_one_vector_step(tmp_path):
+    config = TrainConfig(scenarios=("paper-3r2o",), eval_every=10)
+    callback = EvalAndCheckpoint(config, tmp_path, "")
+    calls = []
+    callback.evaluate = lambda: calls.append(callback.num_timesteps)
+    for step in range(1, 6):  # 36 slots: 36 robot-steps per vector step
+        callback.num_timesteps = 36 * step
+        callback._on_step()
+    assert calls == [36, 72, 108, 144, 180] and callback.next_eval == 190

@@ -15,32 +15,18 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line of ``python -m baselines.ppo``."""
     from baselines.ppo.training import TrainConfig
 
-    d = TrainConfig()
+    d, s = TrainConfig(), TrainConfig().shaping
     p = argparse.ArgumentParser(prog="python -m baselines.ppo", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
     t = sub.add_parser("train", help="train PPO and write a checkpoint directory")
+    known = f"presets: {', '.join(scenarios.names())}; families: {', '.join(scenarios.families())}"
     t.add_argument(
         "--scenario",
         nargs="+",
         default=list(d.scenarios),
         metavar="NAME",
-        help=f"scenarios to train on, {d.copies} copies each (presets: "
-        f"{', '.join(scenarios.names())}; families: {', '.join(scenarios.families())}); "
-        f"default {' '.join(d.scenarios)}",
+        help=f"scenarios to train on ({known}); default {' '.join(d.scenarios)}",
     )
-    t.add_argument(
-        "--eval-scenario",
-        metavar="NAME",
-        help="where the periodic evaluation runs; default the first --scenario",
-    )
-    t.add_argument(
-        "--timesteps",
-        type=int,
-        default=d.timesteps,
-        metavar="T",
-        help=f"robot-steps to train for; default {d.timesteps}",
-    )
-    t.add_argument("--seed", type=int, default=d.seed, metavar="S", help=f"default {d.seed}")
     t.add_argument(
         "--out",
         required=True,
@@ -48,44 +34,36 @@ def build_parser() -> argparse.ArgumentParser:
         help="checkpoint directory (best by validation success; DIR/last the newest)",
     )
     t.add_argument(
-        "--copies",
-        type=int,
-        default=d.copies,
-        metavar="K",
-        help=f"copies of each scenario stepped side by side; default {d.copies}",
+        "--eval-scenario",
+        metavar="NAME",
+        help="where the periodic evaluation runs; default the first --scenario",
     )
-    t.add_argument(
-        "--eval-every",
-        type=int,
-        default=d.eval_every,
-        metavar="N",
-        help=f"steps between evaluations and checkpoints; default {d.eval_every}",
-    )
-    t.add_argument(
-        "--eval-episodes",
-        type=int,
-        default=d.eval_episodes,
-        metavar="K",
-        help=f"validation episodes per evaluation; default {d.eval_episodes}",
-    )
-    t.add_argument(
-        "--normalize",
-        action="store_true",
-        help="VecNormalize the observations (statistics saved with the model)",
-    )
-    t.add_argument(
-        "--single-agent",
-        action="store_true",
-        help="train one ego robot on riskenv/SingleRobotNav-v0, the others driven by --others",
-    )
-    t.add_argument(
-        "--others",
-        default=d.others,
-        metavar="POLICY",
-        help=f"with --single-agent: the policy of the other robots; default {d.others}",
-    )
+    valued = [  # flag, type, default, metavar, help
+        ("--timesteps", int, d.timesteps, "T", "robot-steps to train for"),
+        ("--seed", int, d.seed, "S", "seeds PPO and every copy's episodes"),
+        ("--copies", int, d.copies, "K", "copies of each scenario stepped side by side"),
+        ("--eval-every", int, d.eval_every, "N", "steps between evaluations and checkpoints"),
+        ("--eval-episodes", int, d.eval_episodes, "K", "validation episodes per evaluation"),
+        ("--n-steps", int, d.n_steps, "N", "PPO's rollout length per robot slot"),
+        ("--batch-size", int, d.batch_size, "B", "PPO's minibatch, at most the rollout"),
+        ("--learning-rate", float, d.learning_rate, "LR", "PPO's step size"),
+        ("--proximity-weight", float, s.weight, "W", "training-only penalty near others (0: off)"),
+        ("--obstacle-margin", float, s.obstacle_margin, "M", "margin (m) around obstacles"),
+        ("--robot-margin", float, s.robot_margin, "M", "margin (m) around robots"),
+        ("--others", str, d.others, "POLICY", "with --single-agent: the others' policy"),
+    ]  # fmt: skip
+    for flag, kind, default, metavar, text in valued:
+        t.add_argument(flag, type=kind, default=default, metavar=metavar,
+                       help=f"{text}; default {default}")  # fmt: skip
+    switches = [
+        ("--normalize", "VecNormalize the observations (statistics saved with the model)"),
+        ("--single-agent", "train one ego robot on riskenv/SingleRobotNav-v0, the others "
+                           "driven by --others"),
+        ("--quiet", "no progress bar"),
+    ]  # fmt: skip
+    for flag, text in switches:
+        t.add_argument(flag, action="store_true", help=text)
     t.add_argument("--tensorboard", metavar="DIR", help="also write TensorBoard logs to DIR")
-    t.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
 
@@ -94,6 +72,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
     args = parser.parse_args(argv)
+    from baselines.ppo.shaping import Shaping
     from baselines.ppo.training import TrainConfig, train
 
     out = Path(args.out)
@@ -104,11 +83,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             scenarios=tuple(args.scenario), eval_scenario=args.eval_scenario,
             timesteps=args.timesteps, seed=args.seed, copies=args.copies,
             eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+            n_steps=args.n_steps, batch_size=args.batch_size, learning_rate=args.learning_rate,
+            shaping=Shaping(args.proximity_weight, args.obstacle_margin, args.robot_margin),
             normalize=args.normalize, single_agent=args.single_agent, others=args.others,
         )  # fmt: skip
     except ValueError as err:
         parser.error(str(err))
-    command = shlex.join(["python -m baselines.ppo", *argv])
+    command = f"python -m baselines.ppo {shlex.join(argv)}"
     try:
         train(config, out, command, progress=not args.quiet, tensorboard=args.tensorboard)
     except KeyboardInterrupt:

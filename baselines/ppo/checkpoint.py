@@ -10,7 +10,9 @@
     DIR/curve.csv         the training curve (written by training)
 
 :func:`load` takes the directory (or its ``model.zip``) and fails with a ``ValueError``
-naming the path when something is missing or does not load.
+naming the path when something is missing or does not load. Loading unpickles
+(``model.zip`` through stable-baselines3's cloudpickle, ``vecnormalize.pkl``): load
+only checkpoints you trust, as with any pickle.
 """
 
 from __future__ import annotations
@@ -77,12 +79,36 @@ def save(
     return out
 
 
+def load_shared(path: str | os.PathLike[str]) -> Checkpoint:
+    """:func:`load`, once per process and version of the files: the harness builds a
+    policy per episode, and acting never changes a checkpoint."""
+    given = Path(path)
+    directory = given.parent if given.suffix == ".zip" else given
+    stamps = tuple(
+        (directory / n).stat().st_mtime_ns if (directory / n).exists() else None
+        for n in (MODEL, META, NORMALIZER)
+    )
+    key = (str(directory.resolve()), stamps)
+    if key not in _SHARED:
+        if len(_SHARED) >= 8:
+            _SHARED.pop(next(iter(_SHARED)))
+        _SHARED[key] = load(given)  # errors name the path as given
+    return _SHARED[key]
+
+
+_SHARED: dict[tuple[str, tuple[int | None, ...]], Checkpoint] = {}
+
+
 def load(path: str | os.PathLike[str], device: str = "cpu") -> Checkpoint:
     """The checkpoint at ``path`` (its directory or its ``model.zip``)."""
     given = Path(path)
     directory = given.parent if given.suffix == ".zip" else given
     if not given.exists():
         raise ValueError(f"PPO checkpoint {str(given)!r} does not exist")
+    if given.suffix == ".zip" and given.name != MODEL:
+        raise ValueError(
+            f"PPO checkpoint {str(given)!r}: give the checkpoint directory or its {MODEL}"
+        )
     for name in (MODEL, META):
         if not (directory / name).is_file():
             raise ValueError(

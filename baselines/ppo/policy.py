@@ -11,6 +11,7 @@ stable-baselines3's ``predict`` does (and again after the rotation to world axes
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Mapping
@@ -41,7 +42,7 @@ class PPOPolicy:
         if not isinstance(deterministic, bool):
             raise ValueError(f"deterministic must be True or False, got {deterministic!r}")
         path = checkpoints.shipped() if checkpoint is None else checkpoint
-        self.checkpoint = checkpoints.load(path)
+        self.checkpoint = checkpoints.load_shared(path)
         self.deterministic = deterministic
         self._encoder: FeatureEncoder | None = None
         self._rng = np.random.default_rng()
@@ -57,7 +58,7 @@ class PPOPolicy:
 
     def reset(self, env: RiskNavEnv, seed: int | None = None) -> None:
         scenario = env.unwrapped.scenario
-        if scenario.v_max != self.checkpoint.v_max:
+        if not math.isclose(scenario.v_max, self.checkpoint.v_max, rel_tol=1e-6):
             raise ValueError(
                 f"PPO checkpoint {str(self.checkpoint.path)!r} was trained for v_max "
                 f"{self.checkpoint.v_max} m/s, the scenario has v_max {scenario.v_max}"

@@ -28,8 +28,9 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from baselines.ppo import checkpoint as checkpoints
 from baselines.ppo.features import FeatureConfig
 from baselines.ppo.policy import PPOPolicy
+from baselines.ppo.shaping import Shaping
 from baselines.ppo.vec_env import RobotSlotsVecEnv, SlotMonitor
-from riskenv import RiskNavEnv, Scenario, scenarios
+from riskenv import RiskNavEnv, Scenario, registry, scenarios
 from riskenv.checks import is_integer, is_number
 from riskenv.results import atomic_write
 
@@ -53,9 +54,11 @@ class TrainConfig:
         (``VecNormalize``'s reward scaling; a collision costs 10 per step while the
         whole run to the goal earns about 18, and unscaled returns swamp the critic).
         Acting does not need it, so nothing is saved.
+    shaping: the training-only proximity term (:mod:`baselines.ppo.shaping`).
     eval_every / eval_episodes: steps between evaluations, episodes per evaluation.
     single_agent: train on ``riskenv/SingleRobotNav-v0`` (one ego robot, the others
-        driven by ``others``) instead of every robot at once.
+        driven by ``others``, a registered policy) instead of every robot at once;
+        ``others`` is unused otherwise.
     """
 
     scenarios: tuple[str, ...] = ("paper-3r2o",)
@@ -63,7 +66,7 @@ class TrainConfig:
     timesteps: int = 2_000_000
     seed: int = 0
     copies: int = 8
-    n_steps: int = 256
+    n_steps: int = 128
     batch_size: int = 1024
     n_epochs: int = 10
     learning_rate: float = 3e-4
@@ -75,6 +78,7 @@ class TrainConfig:
     net_arch: tuple[int, ...] = (128, 128)
     normalize: bool = False
     scale_reward: bool = True
+    shaping: Shaping = field(default_factory=Shaping)
     eval_every: int = 100_000
     eval_episodes: int = 20
     single_agent: bool = False
@@ -85,8 +89,11 @@ class TrainConfig:
         names = (self.scenarios,) if isinstance(self.scenarios, str) else tuple(self.scenarios)
         if not names:
             raise ValueError("give at least one scenario to train on")
-        for name in (*names, *([self.eval_scenario] if self.eval_scenario else [])):
-            scenarios.get(name)  # "unknown scenario 'x'; known scenarios: …"
+        every = (*names, *([self.eval_scenario] if self.eval_scenario else []))
+        v_max = {name: scenarios.get(name).v_max for name in every}  # "unknown scenario …"
+        if len(set(v_max.values())) > 1:
+            raise ValueError(f"every scenario must share one v_max (one action box), got {v_max}")
+        registry.load(self.others)  # "unknown policy 'x'; known policies: …"
         object.__setattr__(self, "scenarios", names)
         object.__setattr__(self, "net_arch", tuple(self.net_arch))
         for key in ("timesteps", "copies", "n_steps", "batch_size", "n_epochs", "eval_every",
@@ -116,7 +123,7 @@ def make_vec_env(config: TrainConfig) -> VecEnv:
 
         return make_single_agent_vec_env(config)
     copies = [scenarios.get(n) for n in config.scenarios for _ in range(config.copies)]
-    return SlotMonitor(RobotSlotsVecEnv(copies, config.features))
+    return SlotMonitor(RobotSlotsVecEnv(copies, config.features, shaping=config.shaping))
 
 
 def evaluate_policy(policy: PPOPolicy, scenario: Scenario, seeds: range) -> dict[str, float]:
@@ -167,7 +174,8 @@ class EvalAndCheckpoint(BaseCallback):
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self.next_eval:
-            self.next_eval += self.config.eval_every
+            while self.next_eval <= self.num_timesteps:  # one evaluation per crossing
+                self.next_eval += self.config.eval_every
             self.evaluate()
         return True
 
@@ -192,7 +200,7 @@ class EvalAndCheckpoint(BaseCallback):
 
     def _checkpoint(self) -> checkpoints.Checkpoint:
         normalizer = self._normalizer()
-        v_max = float(self.model.action_space.high[0])
+        v_max = self.scenario.v_max
         features = self.config.features
         return checkpoints.Checkpoint(self.out, self.model, features, v_max, normalizer, {})
 
@@ -208,7 +216,7 @@ class EvalAndCheckpoint(BaseCallback):
                            "seeds": [self.seeds.start, self.seeds.stop - 1], **point},
         }  # fmt: skip
         normalizer = self._normalizer()
-        v_max = float(self.model.action_space.high[0])
+        v_max = self.scenario.v_max
         checkpoints.save(directory, self.model, self.config.features, v_max, normalizer, training)
 
     def _normalizer(self) -> VecNormalize | None:

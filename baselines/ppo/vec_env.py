@@ -1,14 +1,17 @@
 """The multi-robot environment as a stable-baselines3 ``VecEnv``: one slot per robot.
 
 Why not SuperSuit's ``black_death_v3 → pettingzoo_env_to_vec_env_v1 →
-concat_vec_envs_v1``? Checked against SuperSuit 3.11, that recipe gets three things
-wrong for PPO (``docs`` in the README):
+concat_vec_envs_v1``? Checked on riskenv with SuperSuit 3.11 and stable-baselines3
+2.9 (``tests/test_ppo_supersuit.py`` keeps checking), that recipe gets three things
+wrong for PPO, and none can be fixed by a thin wrapper around its output:
 
-1. a time-out reaches SB3 as a plain ``done``, without ``TimeLimit.truncated``, so the
-   value of a truncated state is never bootstrapped;
-2. a robot that finishes before the others gets no ``terminal_observation``; its slot
-   then runs on with zero observations and no episode boundary, into the next episode;
-3. ``concat_vec_envs_v1`` seeds every copy alike, so copies replay the same episodes.
+1. a time-out reaches SB3 as a plain ``done``, without ``TimeLimit.truncated``, and
+   one step late, after an extra step on zero observations, so the value of the
+   truncated state is never bootstrapped;
+2. a robot that finishes before the others gets no episode boundary: its slot runs
+   on with zero observations until the whole copy ends;
+3. ``PPO(seed=...)`` raises ``AttributeError`` (its ``ConcatVecEnv`` has no
+   ``seed``), and SB3's ``reset()`` passes no seed, so runs cannot be reproduced.
 
 :class:`RobotSlotsVecEnv` is the small adapter that gets them right. Every copy of the
 environment contributes one slot per robot, and copies may be different scenarios
@@ -21,10 +24,12 @@ A slot's episode is its robot's: it ends when the robot arrives (``done``, termi
 or at the time limit (``done`` with ``TimeLimit.truncated`` and the
 ``terminal_observation``). A slot whose robot has finished while others still drive is
 *idle*: each step it returns a zero observation, reward 0 and ``done`` with
-``infos[i]["idle"] = True`` (a one-step episode whose value target is 0, so it adds
-nothing to the advantages). :class:`SlotMonitor` keeps idle steps out of the episode
-statistics. When every robot of a copy has finished, the copy resets and continues
-its own seed stream.
+``infos[i]["idle"] = True``: a one-step episode of return 0 whose action is never
+applied. Its advantage, −V(0) before PPO's advantage normalisation, is zero-mean
+noise, not bias (SB3 has no per-slot mask to leave such steps out of the loss), and
+its steps count toward ``total_timesteps``. :class:`SlotMonitor` keeps idle steps out
+of the episode statistics. When every robot of a copy has finished, the copy resets
+and continues its own seed stream.
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from baselines.ppo.features import FeatureConfig, FeatureEncoder
+from baselines.ppo.shaping import Shaping, proximity_penalty
 from riskenv import RewardWeights, RiskNavEnv, Scenario
 
 
@@ -47,6 +53,8 @@ class RobotSlotsVecEnv(VecEnv):
         scenarios: one scenario per copy (repeat a scenario for several copies of it).
         config: the features every slot observes.
         reward_weights: the environment's reward weights.
+        shaping: the training-only proximity term added to each slot's reward
+            (:mod:`baselines.ppo.shaping`; ``None``: the environment's reward alone).
     """
 
     def __init__(
@@ -54,6 +62,7 @@ class RobotSlotsVecEnv(VecEnv):
         scenarios: Sequence[Scenario],
         config: FeatureConfig | None = None,
         reward_weights: RewardWeights | None = None,
+        shaping: Shaping | None = None,
     ) -> None:
         scenarios = list(scenarios)
         if not scenarios or not all(isinstance(s, Scenario) for s in scenarios):
@@ -62,6 +71,7 @@ class RobotSlotsVecEnv(VecEnv):
         if len(v_max) != 1:
             raise ValueError(f"every scenario must share one v_max (one action box), got {v_max}")
         self.config = config if config is not None else FeatureConfig()
+        self.shaping = shaping
         self.envs = [RiskNavEnv(s, reward_weights=reward_weights) for s in scenarios]
         self.encoders = [FeatureEncoder(s, self.config) for s in scenarios]
         self.slots = [(c, i) for c, e in enumerate(self.envs) for i in range(e.scenario.n_robots)]
@@ -141,6 +151,8 @@ class RobotSlotsVecEnv(VecEnv):
                 rewards[k] = rew[agent]
                 self._collided[k] |= info[agent]["collisions"] > 0
                 features = self.encoders[c].encode(i, observations[agent])
+                if self.shaping is not None:
+                    rewards[k] += proximity_penalty(features, self.config, self.shaping)
                 infos[k] = dict(info[agent])
                 if term[agent] or trunc[agent]:
                     dones[k] = True
