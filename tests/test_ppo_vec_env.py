@@ -23,7 +23,7 @@ def test_one_slot_per_robot_of_every_copy_and_scenario():
     assert venv.slots[3] == (1, 0) and venv.slots[8] == (2, 0)
     venv.seed(0)
     obs = venv.reset()
-    assert obs.shape == (11, 52) and obs.dtype == np.float32
+    assert obs.shape == (11, 66) and obs.dtype == np.float32
     assert venv.action_space.shape == (2,) and venv.action_space.high[0] == 1.0
     assert venv.get_attr("scenario", [0, 3]) == [P3, P5]
 
@@ -49,7 +49,7 @@ def test_steps_keep_sb3s_contract_and_no_nan():
     rng = np.random.default_rng(0)
     for _ in range(30):
         obs, rewards, dones, infos = venv.step(rng.uniform(-1, 1, (8, 2)).astype(np.float32))
-        assert obs.shape == (8, 52) and rewards.shape == (8,) and dones.shape == (8,)
+        assert obs.shape == (8, 66) and rewards.shape == (8,) and dones.shape == (8,)
         assert dones.dtype == bool and len(infos) == 8
         assert all(venv.observation_space.contains(o) for o in obs)
         for k in np.flatnonzero(dones):

@@ -57,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help=f"{text}; default {default}")  # fmt: skip
     switches = [
         ("--normalize", "VecNormalize the observations (statistics saved with the model)"),
+        ("--anneal", "decay the learning rate linearly to 0 over the run"),
         ("--single-agent", "train one ego robot on riskenv/SingleRobotNav-v0, the others "
                            "driven by --others"),
         ("--quiet", "no progress bar"),
@@ -84,6 +85,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             timesteps=args.timesteps, seed=args.seed, copies=args.copies,
             eval_every=args.eval_every, eval_episodes=args.eval_episodes,
             n_steps=args.n_steps, batch_size=args.batch_size, learning_rate=args.learning_rate,
+            anneal=args.anneal,
             shaping=Shaping(args.proximity_weight, args.obstacle_margin, args.robot_margin),
             normalize=args.normalize, single_agent=args.single_agent, others=args.others,
         )  # fmt: skip

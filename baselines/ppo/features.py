@@ -10,13 +10,17 @@ lies (all in metres and m/s, relative to the robot)::
     velocity  (2)  own velocity / v_max
     walls     (4)  clearance to the left, right, bottom and top walls (world axes),
                    clipped to wall_range
-    obstacles (6 × nearest_obstacles)  of the robot's own Kalman belief, nearest first:
-                   mean − p, mean velocity, clearance ‖mean − p‖ − R_robot − R_obs, 1
-    robots    (6 × nearest_robots)  of the other robots, nearest first:
-                   position − p, velocity, clearance ‖q − p‖ − 2 R_robot, 1
+    obstacles (8 × nearest_obstacles)  of the robot's own Kalman belief, nearest first:
+                   mean − p, mean velocity, clearance ‖mean − p‖ − R_robot − R_obs,
+                   the closest approach within ``horizon`` (its time / horizon and
+                   its clearance) if both keep their velocities, 1
+    robots    (8 × nearest_robots)  of the other robots, nearest first, the same
+                   from their positions and velocities (contact at 2 R_robot)
 
-A missing neighbour (fewer obstacles or robots than slots) is zeros with clearance
-``far`` and a last entry 0. Every entry is divided by a fixed scale, so no running
+The closest approach spells out what an MLP finds hard to compute from positions and
+velocities: whether, and how soon, a neighbour will come close. A missing neighbour
+(fewer obstacles or robots than slots) reads as zeros with both clearances ``far``,
+closest approach time 1 and a last entry 0. Every entry is divided by a fixed scale, so no running
 normalisation is needed, and the same network runs on any team or obstacle count.
 The network's command is in the same frame: :func:`to_world` turns it back into a
 world velocity (clipped into the action box, as a rotated command may leave it).
@@ -36,7 +40,8 @@ from controllers.belief import BeliefConfig, ObstacleBelief
 from riskenv import ObservationLayout, Scenario
 from riskenv.checks import is_integer, is_number
 
-GOAL, VELOCITY, WALLS, NEIGHBOUR = 4, 2, 4, 6
+GOAL, VELOCITY, WALLS, NEIGHBOUR = 4, 2, 4, 8
+CLEARANCE, CPA_TIME, CPA_CLEARANCE, PRESENT = 4, 5, 6, 7  # columns of a neighbour row
 
 
 @dataclass(frozen=True)
@@ -48,6 +53,7 @@ class FeatureConfig:
         beyond 2·scale (m) reads as 2.
     wall_range: wall clearances beyond this (m) read as this.
     far: the clearance (in units of ``scale``) a missing neighbour reads as.
+    horizon: how far ahead (s) the closest approach is looked for.
     belief: the Kalman belief's process-noise choices.
     """
 
@@ -56,6 +62,7 @@ class FeatureConfig:
     scale: float = 3.0
     wall_range: float = 2.0
     far: float = 2.0
+    horizon: float = 3.0
     belief: BeliefConfig = field(default_factory=BeliefConfig)
 
     def __post_init__(self) -> None:
@@ -63,7 +70,7 @@ class FeatureConfig:
             value = getattr(self, key)
             if not (is_integer(value) and value >= 0):
                 raise ValueError(f"{key} must be an integer >= 0, got {value!r}")
-        for key in ("scale", "wall_range", "far"):
+        for key in ("scale", "wall_range", "far", "horizon"):
             value = getattr(self, key)
             if not (is_number(value) and value > 0):
                 raise ValueError(f"{key} must be a number > 0, got {value!r}")
@@ -87,25 +94,48 @@ class FeatureConfig:
         return asdict(self)
 
 
-def neighbour_rows(
-    rel: np.ndarray, vel: np.ndarray, contact: float, slots: int, config: FeatureConfig
-) -> np.ndarray:
-    """``slots`` rows (rel/scale, vel/v-scale, clearance/scale, 1) of the nearest neighbours.
+def closest_approach(
+    rel: np.ndarray, rel_velocity: np.ndarray, horizon: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Time t* ∈ [0, horizon] (s) and centre distance (m) of the closest approach of
+    neighbours at ``rel`` (K, 2) moving at ``rel_velocity`` (K, 2, m/s) relative to us."""
+    speed2 = np.einsum("ij,ij->i", rel_velocity, rel_velocity)
+    closing = -np.einsum("ij,ij->i", rel, rel_velocity)
+    t = np.clip(closing / np.maximum(speed2, 1e-12), 0.0, horizon)
+    at = rel + rel_velocity * t[:, None]
+    return t, np.hypot(at[:, 0], at[:, 1])
 
-    ``rel`` (K, 2) positions relative to the robot, ``vel`` (K, 2) velocities already
-    divided by v_max, ``contact`` the centre distance of touching discs.
+
+def neighbour_rows(
+    rel: np.ndarray,
+    vel: np.ndarray,
+    own: np.ndarray,
+    contact: float,
+    slots: int,
+    config: FeatureConfig,
+    v_max: float,
+) -> np.ndarray:
+    """``slots`` rows of the nearest neighbours (see the module doc for the columns).
+
+    ``rel`` (K, 2) positions relative to the robot, ``vel`` (K, 2) their velocities and
+    ``own`` (2,) the robot's, both divided by v_max; ``contact`` the centre distance of
+    touching discs.
     """
     rows = np.zeros((slots, NEIGHBOUR))
-    rows[:, 4] = config.far
+    rows[:, [CLEARANCE, CPA_CLEARANCE]] = config.far
+    rows[:, CPA_TIME] = 1.0
     if slots == 0 or len(rel) == 0:
         return rows
     clearance = np.hypot(rel[:, 0], rel[:, 1]) - contact
     order = np.argsort(clearance, kind="stable")[:slots]
     k = len(order)
+    t, distance = closest_approach(rel[order], (vel[order] - own) * v_max, config.horizon)
     rows[:k, 0:2] = np.clip(rel[order] / config.scale, -2.0, 2.0)
     rows[:k, 2:4] = vel[order]
-    rows[:k, 4] = np.clip(clearance[order] / config.scale, -1.0, config.far)
-    rows[:k, 5] = 1.0
+    rows[:k, CLEARANCE] = np.clip(clearance[order] / config.scale, -1.0, config.far)
+    rows[:k, CPA_TIME] = t / config.horizon
+    rows[:k, CPA_CLEARANCE] = np.clip((distance - contact) / config.scale, -1.0, config.far)
+    rows[:k, PRESENT] = 1.0
     return rows
 
 
@@ -146,18 +176,19 @@ def features(
     frame = goal_frame(position, goal)
     x, y = position
     walls = np.array([x, width - x, y, height - y]) - r_robot
+    own = frame @ velocity / v_max
     parts = [
         [min(distance / config.scale, 2.0), min(distance, 1.0)],
         frame[0],  # u, the goal direction in world axes
-        frame @ velocity / v_max,
+        own,
         np.clip(walls, 0.0, config.wall_range) / config.wall_range,
         neighbour_rows(
-            (obstacle_mean - position) @ frame.T, obstacle_velocity @ frame.T / v_max,
-            r_robot + scenario.obstacle_radius, config.nearest_obstacles, config,
+            (obstacle_mean - position) @ frame.T, obstacle_velocity @ frame.T / v_max, own,
+            r_robot + scenario.obstacle_radius, config.nearest_obstacles, config, v_max,
         ).ravel(),
         neighbour_rows(
-            (other_positions - position) @ frame.T, other_velocities @ frame.T / v_max,
-            2 * r_robot, config.nearest_robots, config,
+            (other_positions - position) @ frame.T, other_velocities @ frame.T / v_max, own,
+            2 * r_robot, config.nearest_robots, config, v_max,
         ).ravel(),
     ]  # fmt: skip
     return np.concatenate(parts).astype(np.float32)

@@ -20,7 +20,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.ppo.features import GOAL, NEIGHBOUR, VELOCITY, WALLS, FeatureConfig
+from baselines.ppo.features import (
+    CLEARANCE,
+    GOAL,
+    NEIGHBOUR,
+    PRESENT,
+    VELOCITY,
+    WALLS,
+    FeatureConfig,
+)
 from riskenv.checks import is_number
 
 
@@ -51,8 +59,8 @@ def proximity_penalty(features: np.ndarray, config: FeatureConfig, shaping: Shap
         return 0.0
     start = GOAL + VELOCITY + WALLS
     rows = features[start:].reshape(-1, NEIGHBOUR)
-    clearance = rows[:, 4] * config.scale
-    present = rows[:, 5] > 0.5
+    clearance = rows[:, CLEARANCE] * config.scale
+    present = rows[:, PRESENT] > 0.5
     margins = np.where(
         np.arange(len(rows)) < config.nearest_obstacles,
         shaping.obstacle_margin,

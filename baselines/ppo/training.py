@@ -49,6 +49,7 @@ class TrainConfig:
     n_steps, batch_size, n_epochs, learning_rate, gamma, gae_lambda, clip_range,
     ent_coef, log_std_init, net_arch: PPO's hyperparameters (n_steps per slot;
         batch_size at most the rollout, n_steps × slots, and capped to it).
+    anneal: decay the learning rate linearly to 0 over the run (else constant).
     normalize: ``VecNormalize`` the observations (statistics saved, loaded frozen).
     scale_reward: divide rewards by the running std of the discounted return
         (``VecNormalize``'s reward scaling; a collision costs 10 per step while the
@@ -70,6 +71,7 @@ class TrainConfig:
     batch_size: int = 1024
     n_epochs: int = 10
     learning_rate: float = 3e-4
+    anneal: bool = False
     gamma: float = 0.99
     gae_lambda: float = 0.95
     clip_range: float = 0.2
@@ -105,7 +107,7 @@ class TrainConfig:
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
         for key in ("learning_rate", "gamma", "gae_lambda", "clip_range"):
             value = getattr(self, key)
-            if not (is_number(value) and 0 < value <= (1 if key != "learning_rate" else 1.0)):
+            if not (is_number(value) and 0 < value <= 1):
                 raise ValueError(f"{key} must be a number in (0, 1], got {value!r}")
         if not all(is_integer(n) and n >= 1 for n in self.net_arch) or not self.net_arch:
             raise ValueError(f"net_arch must be layer widths >= 1, got {self.net_arch!r}")
@@ -114,6 +116,16 @@ class TrainConfig:
     def evaluated_on(self) -> str:
         """The scenario of the periodic evaluation."""
         return self.eval_scenario or self.scenarios[0]
+
+
+@dataclass(frozen=True)
+class LinearDecay:
+    """SB3's learning-rate schedule ``start`` · progress_remaining (1 → 0 over the run)."""
+
+    start: float
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.start * progress_remaining
 
 
 def make_vec_env(config: TrainConfig) -> VecEnv:
@@ -250,7 +262,8 @@ def train(
         "MlpPolicy", env, seed=config.seed, device="cpu",
         n_steps=config.n_steps, n_epochs=config.n_epochs,
         batch_size=min(config.batch_size, config.n_steps * env.num_envs),
-        learning_rate=config.learning_rate, gamma=config.gamma, gae_lambda=config.gae_lambda,
+        learning_rate=LinearDecay(config.learning_rate) if config.anneal else config.learning_rate,
+        gamma=config.gamma, gae_lambda=config.gae_lambda,
         clip_range=config.clip_range, ent_coef=config.ent_coef,
         policy_kwargs={"net_arch": list(config.net_arch), "log_std_init": config.log_std_init},
         tensorboard_log=None if tensorboard is None else str(tensorboard), verbose=0,
