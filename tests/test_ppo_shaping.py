@@ -9,6 +9,7 @@ from baselines.ppo.shaping import Shaping, proximity_penalty
 from baselines.ppo.vec_env import RobotSlotsVecEnv
 
 SC = riskenv.Scenario()
+LIGHT = Shaping(weight=1.0, obstacle_margin=0.5, robot_margin=0.2)
 
 
 def row_of(obstacles=(), robots=()):
@@ -21,14 +22,14 @@ def row_of(obstacles=(), robots=()):
 
 
 def test_nothing_near_costs_nothing():
-    assert proximity_penalty(row_of([(8.0, 8.0)], [(1.0, 1.0)]), FeatureConfig(), Shaping()) == 0.0
+    assert proximity_penalty(row_of([(8.0, 8.0)], [(1.0, 1.0)]), FeatureConfig(), LIGHT) == 0.0
 
 
 def test_the_penalty_grows_linearly_inside_each_margin():
     # obstacle centre 0.85 m away: clearance 0.85 − 0.6 = 0.25 m, half of the 0.5 m margin;
     # robot centre 0.6 m away: clearance 0.6 − 0.5 = 0.1 m, half of the 0.2 m margin.
     row = row_of([(5.85, 5.0)], [(5.0, 5.6)])
-    assert proximity_penalty(row, FeatureConfig(), Shaping()) == pytest.approx(-1.0, abs=1e-6)
+    assert proximity_penalty(row, FeatureConfig(), LIGHT) == pytest.approx(-1.0, abs=1e-6)
     heavy = Shaping(weight=3.0, obstacle_margin=1.0, robot_margin=0.2)
     # 3 · (0.75 + 0.5)
     assert proximity_penalty(row, FeatureConfig(), heavy) == pytest.approx(-3.75, abs=1e-5)

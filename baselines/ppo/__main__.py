@@ -57,13 +57,14 @@ def build_parser() -> argparse.ArgumentParser:
                        help=f"{text}; default {default}")  # fmt: skip
     switches = [
         ("--normalize", "VecNormalize the observations (statistics saved with the model)"),
-        ("--anneal", "decay the learning rate linearly to 0 over the run"),
         ("--single-agent", "train one ego robot on riskenv/SingleRobotNav-v0, the others "
                            "driven by --others"),
         ("--quiet", "no progress bar"),
     ]  # fmt: skip
     for flag, text in switches:
         t.add_argument(flag, action="store_true", help=text)
+    t.add_argument("--anneal", action=argparse.BooleanOptionalAction, default=d.anneal,
+                   help="decay the learning rate linearly to 0 over the run")  # fmt: skip
     t.add_argument("--tensorboard", metavar="DIR", help="also write TensorBoard logs to DIR")
     return p
 

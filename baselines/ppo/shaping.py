@@ -40,9 +40,9 @@ class Shaping:
     obstacle_margin / robot_margin: clearance (m) below which the penalty starts.
     """
 
-    weight: float = 1.0
-    obstacle_margin: float = 0.5
-    robot_margin: float = 0.2
+    weight: float = 2.0
+    obstacle_margin: float = 0.8
+    robot_margin: float = 0.3
 
     def __post_init__(self) -> None:
         if not (is_number(self.weight) and self.weight >= 0):

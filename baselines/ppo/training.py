@@ -40,7 +40,8 @@ CURVE_FIELDS = ("timesteps", "wall_time_s", "success_rate", "collision_rate", "m
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Settings of a training run (documented defaults; a checkpoint stores them all).
+    """Settings of a training run; a checkpoint stores them all. The defaults are the
+    shipped checkpoint's (``python -m baselines.ppo train --out DIR`` retrains it).
 
     scenarios: scenario names to train on; ``copies`` copies of each run side by side.
     eval_scenario: where the periodic evaluation runs (``None``: the first scenario).
@@ -62,16 +63,16 @@ class TrainConfig:
         ``others`` is unused otherwise.
     """
 
-    scenarios: tuple[str, ...] = ("paper-3r2o",)
+    scenarios: tuple[str, ...] = ("paper-3r2o", "paper-5r2o", "paper-5r4o")
     eval_scenario: str | None = None
-    timesteps: int = 2_000_000
+    timesteps: int = 6_000_000
     seed: int = 0
-    copies: int = 8
+    copies: int = 4
     n_steps: int = 128
-    batch_size: int = 1024
+    batch_size: int = 1664
     n_epochs: int = 10
     learning_rate: float = 3e-4
-    anneal: bool = False
+    anneal: bool = True
     gamma: float = 0.99
     gae_lambda: float = 0.95
     clip_range: float = 0.2
@@ -81,8 +82,8 @@ class TrainConfig:
     normalize: bool = False
     scale_reward: bool = True
     shaping: Shaping = field(default_factory=Shaping)
-    eval_every: int = 100_000
-    eval_episodes: int = 20
+    eval_every: int = 250_000
+    eval_episodes: int = 30
     single_agent: bool = False
     others: str = "rvo"
     features: FeatureConfig = field(default_factory=FeatureConfig)
