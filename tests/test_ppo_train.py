@@ -90,6 +90,8 @@ def test_the_cli_trains_the_single_agent_view_with_normalisation(tmp_path):
         (["--copies", "-2"], "copies must be an integer >= 1, got -2"),
         (["--seed", "-1"], "seed must be an integer >= 0, got -1"),
         (["--single-agent", "--others", "nosuch"], "unknown policy 'nosuch'"),
+        (["--collision-weight", "5"], "collision_weight must be a number <= 0, got 5.0"),
+        (["--proximity-weight", "-1"], "weight must be a number >= 0, got -1.0"),
         (
             ["--scenario", "paper-3r2o", "--eval-scenario", "crossing", "--batch-size", "0"],
             "batch_size must be an integer >= 1, got 0",

@@ -47,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("--n-steps", int, d.n_steps, "N", "PPO's rollout length per robot slot"),
         ("--batch-size", int, d.batch_size, "B", "PPO's minibatch, at most the rollout"),
         ("--learning-rate", float, d.learning_rate, "LR", "PPO's step size"),
+        ("--collision-weight", float, d.collision_weight, "C", "reward per step of contact"),
         ("--proximity-weight", float, s.weight, "W", "training-only penalty near others (0: off)"),
         ("--obstacle-margin", float, s.obstacle_margin, "M", "margin (m) around obstacles"),
         ("--robot-margin", float, s.robot_margin, "M", "margin (m) around robots"),
@@ -86,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             timesteps=args.timesteps, seed=args.seed, copies=args.copies,
             eval_every=args.eval_every, eval_episodes=args.eval_episodes,
             n_steps=args.n_steps, batch_size=args.batch_size, learning_rate=args.learning_rate,
-            anneal=args.anneal,
+            anneal=args.anneal, collision_weight=args.collision_weight,
             shaping=Shaping(args.proximity_weight, args.obstacle_margin, args.robot_margin),
             normalize=args.normalize, single_agent=args.single_agent, others=args.others,
         )  # fmt: skip

@@ -16,6 +16,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor
 
 from baselines.ppo.features import FeatureConfig, FeatureEncoder
+from riskenv import RewardWeights
 from riskenv.single_agent import ENV_ID, SingleRobotNavEnv
 
 if TYPE_CHECKING:
@@ -51,7 +52,9 @@ def make_single_agent_vec_env(config: TrainConfig) -> VecEnv:
 
     def factory(name: str):
         def make() -> gymnasium.Env:
-            env = gymnasium.make(ENV_ID, scenario=name, others=config.others)
+            weights = RewardWeights(collision=config.collision_weight)
+            env = gymnasium.make(ENV_ID, scenario=name, others=config.others,
+                                 reward_weights=weights)  # fmt: skip
             return FeatureObservation(env, config.features)
 
         return make

@@ -30,7 +30,7 @@ from baselines.ppo.features import FeatureConfig
 from baselines.ppo.policy import PPOPolicy
 from baselines.ppo.shaping import Shaping
 from baselines.ppo.vec_env import RobotSlotsVecEnv, SlotMonitor
-from riskenv import RiskNavEnv, Scenario, registry, scenarios
+from riskenv import RewardWeights, RiskNavEnv, Scenario, registry, scenarios
 from riskenv.checks import is_integer, is_number
 from riskenv.results import atomic_write
 
@@ -56,6 +56,10 @@ class TrainConfig:
         (``VecNormalize``'s reward scaling; a collision costs 10 per step while the
         whole run to the goal earns about 18, and unscaled returns swamp the critic).
         Acting does not need it, so nothing is saved.
+    collision_weight: the reward per step of contact while training (the
+        environment's default is −10). Success needs every robot free of contact, but
+        at −10 a robot that hurries and collides one time in ten earns more than one
+        that takes its time, so training may raise the price.
     shaping: the training-only proximity term (:mod:`baselines.ppo.shaping`).
     eval_every / eval_episodes: steps between evaluations, episodes per evaluation.
     single_agent: train on ``riskenv/SingleRobotNav-v0`` (one ego robot, the others
@@ -81,6 +85,7 @@ class TrainConfig:
     net_arch: tuple[int, ...] = (128, 128)
     normalize: bool = False
     scale_reward: bool = True
+    collision_weight: float = -10.0
     shaping: Shaping = field(default_factory=Shaping)
     eval_every: int = 250_000
     eval_episodes: int = 30
@@ -97,6 +102,10 @@ class TrainConfig:
         if len(set(v_max.values())) > 1:
             raise ValueError(f"every scenario must share one v_max (one action box), got {v_max}")
         registry.load(self.others)  # "unknown policy 'x'; known policies: …"
+        if not (is_number(self.collision_weight) and self.collision_weight <= 0):
+            raise ValueError(
+                f"collision_weight must be a number <= 0, got {self.collision_weight!r}"
+            )
         object.__setattr__(self, "scenarios", names)
         object.__setattr__(self, "net_arch", tuple(self.net_arch))
         for key in ("timesteps", "copies", "n_steps", "batch_size", "n_epochs", "eval_every",
@@ -136,7 +145,8 @@ def make_vec_env(config: TrainConfig) -> VecEnv:
 
         return make_single_agent_vec_env(config)
     copies = [scenarios.get(n) for n in config.scenarios for _ in range(config.copies)]
-    return SlotMonitor(RobotSlotsVecEnv(copies, config.features, shaping=config.shaping))
+    weights = RewardWeights(collision=config.collision_weight)
+    return SlotMonitor(RobotSlotsVecEnv(copies, config.features, weights, config.shaping))
 
 
 def evaluate_policy(policy: PPOPolicy, scenario: Scenario, seeds: range) -> dict[str, float]:
