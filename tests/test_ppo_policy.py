@@ -3,6 +3,8 @@
 import json
 import re
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -160,3 +162,22 @@ def test_the_harness_runs_ppo_beside_a_policy_without_a_checkpoint(tmp_path):
                            overrides={"max_steps": 5})  # fmt: skip
     assert [row["policy"] for row in results.rows] == ["ppo", "rvo"]
     assert not any(r.error for r in results.episodes)
+
+
+BLOCK_TORCH = """
+import importlib.abc, sys
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name.split(".")[0] in ("torch", "stable_baselines3"):
+            raise ModuleNotFoundError(f"No module named {name!r}")
+sys.meta_path.insert(0, Block())
+from riskenv.cli import main
+raise SystemExit(main(["--policy", "ppo"]))
+"""
+
+
+def test_without_the_learn_extra_ppo_names_the_install_command():
+    done = subprocess.run([sys.executable, "-c", BLOCK_TORCH], capture_output=True, text=True,
+                          timeout=120, check=False)  # fmt: skip
+    assert done.returncode == 2
+    assert "the 'learn' extra" in done.stderr and "pip install torch==2.13.0" in done.stderr

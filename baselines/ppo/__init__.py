@@ -5,11 +5,12 @@ Needs the ``learn`` extra (``pip install torch==2.13.0`` first, then
 :class:`~baselines.ppo.policy.PPOPolicy` (policy name ``ppo``) acts through the harness.
 """
 
-from importlib.util import find_spec
-
 INSTALL_HINT = 'pip install torch==2.13.0 && pip install -e ".[learn]"'
-_missing = [name for name in ("torch", "stable_baselines3") if find_spec(name) is None]
-if _missing:
+try:
+    import stable_baselines3  # noqa: F401
+    import torch  # noqa: F401
+except ImportError as err:
     raise ImportError(
-        f"the PPO baseline needs {' and '.join(_missing)} (the 'learn' extra): {INSTALL_HINT}"
-    )
+        f"the PPO baseline needs torch and stable-baselines3 (the 'learn' extra), "
+        f"missing here ({err}): {INSTALL_HINT}"
+    ) from err
