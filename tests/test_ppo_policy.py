@@ -160,7 +160,7 @@ def test_a_checkpoint_no_policy_takes_is_refused(capsys):
 def test_the_harness_runs_ppo_beside_a_policy_without_a_checkpoint(tmp_path):
     results = evaluate.run(["ppo", "rvo"], options={"checkpoint": str(SHIPPED)},
                            overrides={"max_steps": 5})  # fmt: skip
-    assert [row["policy"] for row in results.rows] == ["ppo", "rvo"]
+    assert [row["policy"] for row in results.rows] == [f'ppo[checkpoint="{SHIPPED}"]', "rvo"]
     assert not any(r.error for r in results.episodes)
 
 
