@@ -48,14 +48,6 @@ class PPOPolicy:
         self._rng = np.random.default_rng()
         self._times: list[float] = []
 
-    @classmethod
-    def from_checkpoint(cls, loaded: checkpoints.Checkpoint, deterministic: bool = True):
-        """A policy around an already loaded (or in-training) checkpoint."""
-        policy = cls.__new__(cls)
-        policy.checkpoint, policy.deterministic = loaded, deterministic
-        policy._encoder, policy._rng, policy._times = None, np.random.default_rng(), []
-        return policy
-
     def reset(self, env: RiskNavEnv, seed: int | None = None) -> None:
         scenario = env.unwrapped.scenario
         if not math.isclose(scenario.v_max, self.checkpoint.v_max, rel_tol=1e-6):

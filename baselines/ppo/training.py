@@ -5,15 +5,17 @@ robot of every copy, copies of each scenario given, each copy with its own seed
 stream, so starts, goals and obstacle motion differ every episode), wraps it in a
 :class:`~baselines.ppo.vec_env.SlotMonitor` (and ``VecNormalize`` with
 ``normalize=True``), and runs ``stable_baselines3.PPO``. Every ``eval_every`` steps it
-runs the current network through the same closed loop as the harness on validation
-seeds (``EVAL_SEED`` onward, apart from the harness's 7 …) and keeps the best as the
-checkpoint in ``out``; ``out/last`` holds the newest one, ``out/curve.csv`` the curve.
+saves the network to ``out/last``, runs it through the harness
+(:func:`riskenv.evaluate.run`) on validation seeds (``EVAL_SEED`` onward, apart from
+the harness's 7 …), and keeps the best as the checkpoint in ``out``;
+``out/curve.csv`` holds the curve.
 """
 
 from __future__ import annotations
 
 import csv
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -27,13 +29,14 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from baselines.ppo import checkpoint as checkpoints
 from baselines.ppo.features import FeatureConfig
-from baselines.ppo.policy import PPOPolicy
 from baselines.ppo.shaping import Shaping
 from baselines.ppo.vec_env import RobotSlotsVecEnv, SlotMonitor
-from riskenv import RewardWeights, RiskNavEnv, Scenario, registry, scenarios
+from riskenv import RewardWeights, evaluate, registry, scenarios
 from riskenv.checks import is_integer, is_number
+from riskenv.episodes import EpisodeRecord
 from riskenv.results import atomic_write
 
+POLICY = "baselines.ppo.policy:PPOPolicy"  # by path: no entry point needed to train
 EVAL_SEED = 1_000_000  # validation seeds: far from the harness's 7 … 106
 CURVE_FIELDS = ("timesteps", "wall_time_s", "success_rate", "collision_rate", "mean_time_s")
 
@@ -149,23 +152,16 @@ def make_vec_env(config: TrainConfig) -> VecEnv:
     return SlotMonitor(RobotSlotsVecEnv(copies, config.features, weights, config.shaping))
 
 
-def evaluate_policy(policy: PPOPolicy, scenario: Scenario, seeds: range) -> dict[str, float]:
-    """Success rate, collision rate (episodes with any) and mean time to finish (s)."""
-    success, collided, times = [], [], []
-    for seed in seeds:
-        env = RiskNavEnv(scenario)
-        obs, _ = env.reset(seed=seed)
-        policy.reset(env, seed)
-        while env.agents:
-            obs, *_ = env.step(policy.act({a: obs[a] for a in env.agents}))
-        m = env.episode_metrics()
-        success.append(m.success)
-        collided.append(m.collisions > 0)
-        if m.success:
-            times.append(m.time_to_finish_s)
+def validation_summary(records: Sequence[EpisodeRecord]) -> dict[str, float]:
+    """Success rate, collision rate (episodes with any) and mean time to finish (s) of
+    the harness's records; an episode that raised stops training with its error."""
+    failed = [r for r in records if r.error]
+    if failed:
+        raise RuntimeError(f"validation episode seed {failed[0].seed} failed: {failed[0].error}")
+    times = [r.time_to_finish_s for r in records if r.success]
     return {
-        "success_rate": float(np.mean(success)),
-        "collision_rate": float(np.mean(collided)),
+        "success_rate": float(np.mean([r.success for r in records])),
+        "collision_rate": float(np.mean([r.collisions > 0 for r in records])),
         "mean_time_s": float(np.mean(times)) if times else float("nan"),
     }
 
@@ -207,27 +203,28 @@ class EvalAndCheckpoint(BaseCallback):
             self.evaluate()
 
     def evaluate(self) -> dict[str, float]:
-        loaded = self._checkpoint()
-        result = evaluate_policy(PPOPolicy.from_checkpoint(loaded), self.scenario, self.seeds)
+        """Save the network to ``out/last`` and run it through the harness itself."""
+        last = self.out / "last"
+        self._save(last, {})
+        records = evaluate.run(
+            [POLICY], scenario=self.scenario, seed=self.seeds.start,
+            episodes=len(self.seeds), options={"checkpoint": str(last)},
+        ).episodes  # fmt: skip
+        result = validation_summary(records)
         point = {"timesteps": self.num_timesteps,
                  "wall_time_s": time.perf_counter() - self.started, **result}  # fmt: skip
         self.curve.append(point)
         for key, value in result.items():
             self.logger.record(f"eval/{key}", value)
         self._write_curve()
-        self._save(self.out / "last", point)
+        self._save(last, point)
         if result["success_rate"] > self.best:
             self.best = result["success_rate"]
             self._save(self.out, point)
         return point
 
-    def _checkpoint(self) -> checkpoints.Checkpoint:
-        normalizer = self._normalizer()
-        v_max = self.scenario.v_max
-        features = self.config.features
-        return checkpoints.Checkpoint(self.out, self.model, features, v_max, normalizer, {})
-
     def _save(self, directory: Path, point: dict[str, float]) -> None:
+        """The checkpoint in ``directory``, with ``point``, its validation, in its meta."""
         training = {
             "command": self.command,
             "config": asdict(self.config),
