@@ -44,14 +44,8 @@ from riskenv.results import Results, run_meta
 from riskenv.scenario import Scenario
 from riskenv.sweep import PolicyEntry, Sweep
 
-GRID_FIELDS = (
-    "policies",
-    "alphas",
-    "scenario",
-    "seed",
-    "episodes",
-    "options",
-)  # what a sweep gives
+# what a sweep gives
+GRID_FIELDS = ("policies", "alphas", "scenario", "seed", "episodes", "options")
 
 
 @dataclass(frozen=True)
@@ -100,6 +94,9 @@ class Evaluation:
     sweep: Sweep | None = None
 
     def __post_init__(self) -> None:
+        paths = {k: os.fspath(v) if isinstance(v, os.PathLike) else v
+                 for k, v in self.options.items()}  # fmt: skip
+        object.__setattr__(self, "options", paths)  # JSON-ready: a Path becomes its str
         if self.sweep is None:
             self._normalise_grid()
         else:
@@ -109,7 +106,6 @@ class Evaluation:
             if given:
                 raise ValueError(f"a sweep gives the grid; leave out {', '.join(given)}")
         object.__setattr__(self, "overrides", dict(self.overrides))
-        object.__setattr__(self, "options", dict(self.options))
         if self.workers is not None:
             check_count("workers", self.workers)
         if self.render not in (None, "human"):
@@ -140,9 +136,6 @@ class Evaluation:
         if self.seed is not None:
             check_count("seed", self.seed, low=0)
         check_count("episodes", self.episodes)
-        paths = {k: os.fspath(v) if isinstance(v, os.PathLike) else v
-                 for k, v in self.options.items()}  # fmt: skip
-        object.__setattr__(self, "options", paths)  # JSON-ready: a Path becomes its str
         for key in self.options:
             if key == "alpha":
                 raise ValueError("alpha is set by alphas, not by options")
