@@ -67,6 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--anneal", action=argparse.BooleanOptionalAction, default=d.anneal,
                    help="decay the learning rate linearly to 0 over the run")  # fmt: skip
     t.add_argument("--tensorboard", metavar="DIR", help="also write TensorBoard logs to DIR")
+    t.add_argument("--init", metavar="CHECKPOINT",
+                   help="start from this checkpoint's network (fine-tuning) instead of "
+                        "random weights")  # fmt: skip
     return p
 
 
@@ -76,7 +79,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     from baselines.ppo.shaping import Shaping
-    from baselines.ppo.training import TrainConfig, train
+    from baselines.ppo.training import InitError, TrainConfig, train
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -90,12 +93,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             anneal=args.anneal, collision_weight=args.collision_weight,
             shaping=Shaping(args.proximity_weight, args.obstacle_margin, args.robot_margin),
             normalize=args.normalize, single_agent=args.single_agent, others=args.others,
+            init=args.init,
         )  # fmt: skip
     except ValueError as err:
         parser.error(str(err))
     command = f"python -m baselines.ppo {shlex.join(argv)}"
     try:
         train(config, out, command, progress=not args.quiet, tensorboard=args.tensorboard)
+    except InitError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"interrupted; {out} holds the best checkpoint so far", file=sys.stderr)
         return 130

@@ -68,6 +68,10 @@ class TrainConfig:
     single_agent: train on ``riskenv/SingleRobotNav-v0`` (one ego robot, the others
         driven by ``others``, a registered policy) instead of every robot at once;
         ``others`` is unused otherwise.
+    init: a checkpoint directory whose network (and observation statistics) start the
+        run instead of random weights, to fine-tune it; ``None``: from scratch. Its
+        features, ``net_arch`` and ``normalize`` must match; the new checkpoint stores
+        how the old one was trained.
     """
 
     scenarios: tuple[str, ...] = ("paper-3r2o", "paper-5r2o", "paper-5r4o")
@@ -95,6 +99,7 @@ class TrainConfig:
     single_agent: bool = False
     others: str = "rvo"
     features: FeatureConfig = field(default_factory=FeatureConfig)
+    init: str | None = None
 
     def __post_init__(self) -> None:
         names = (self.scenarios,) if isinstance(self.scenarios, str) else tuple(self.scenarios)
@@ -124,6 +129,8 @@ class TrainConfig:
                 raise ValueError(f"{key} must be a number in (0, 1], got {value!r}")
         if not all(is_integer(n) and n >= 1 for n in self.net_arch) or not self.net_arch:
             raise ValueError(f"net_arch must be layer widths >= 1, got {self.net_arch!r}")
+        if self.init is not None:
+            object.__setattr__(self, "init", str(self.init))
 
     @property
     def evaluated_on(self) -> str:
@@ -166,6 +173,33 @@ def validation_summary(records: Sequence[EpisodeRecord]) -> dict[str, float]:
     }
 
 
+class InitError(ValueError):
+    """``TrainConfig.init`` names a checkpoint this run cannot start from."""
+
+
+def warm_start(model: PPO, env: VecEnv, config: TrainConfig) -> dict[str, Any]:
+    """Load ``config.init``'s network (and observation statistics) into ``model``;
+    returns how that checkpoint was trained. Errors name the checkpoint."""
+    try:
+        start = checkpoints.load(config.init)  # "PPO checkpoint '…' does not exist", …
+    except ValueError as err:
+        raise InitError(f"--init: {err}") from err
+    name = f"--init checkpoint {config.init!r}"
+    if start.features != config.features:
+        raise InitError(f"{name} has features {start.features}, this run {config.features}")
+    if (start.normalizer is not None) != config.normalize:
+        raise InitError(f"{name} has normalize={start.normalizer is not None}, "
+                         f"this run normalize={config.normalize}")  # fmt: skip
+    try:
+        model.policy.load_state_dict(start.model.policy.state_dict())
+    except RuntimeError as err:  # another net_arch: missing or mis-shaped tensors
+        raise InitError(f"{name} has another network than net_arch "
+                         f"{list(config.net_arch)}: {err}") from err  # fmt: skip
+    if start.normalizer is not None and isinstance(env, VecNormalize):
+        env.obs_rms = start.normalizer.obs_rms.copy()
+    return start.meta["training"]
+
+
 def versions() -> dict[str, str]:
     """Versions of the libraries a checkpoint depends on."""
     names = ("riskenv", "stable-baselines3", "torch", "gymnasium", "pettingzoo", "numpy", "pymunk")
@@ -181,9 +215,11 @@ def versions() -> dict[str, str]:
 class EvalAndCheckpoint(BaseCallback):
     """Every ``config.eval_every`` steps: evaluate, append to the curve, save last and best."""
 
-    def __init__(self, config: TrainConfig, out: Path, command: str) -> None:
+    def __init__(
+        self, config: TrainConfig, out: Path, command: str, init: dict[str, Any] | None = None
+    ) -> None:
         super().__init__()
-        self.config, self.out, self.command = config, out, command
+        self.config, self.out, self.command, self.init = config, out, command, init
         self.scenario = scenarios.get(config.evaluated_on)
         self.seeds = range(EVAL_SEED, EVAL_SEED + config.eval_episodes)
         self.best = -1.0
@@ -235,6 +271,8 @@ class EvalAndCheckpoint(BaseCallback):
             "evaluation": {"scenario": self.config.evaluated_on,
                            "seeds": [self.seeds.start, self.seeds.stop - 1], **point},
         }  # fmt: skip
+        if self.init is not None:
+            training["init"] = self.init  # how the starting checkpoint was trained
         normalizer = self._normalizer()
         v_max = self.scenario.v_max
         checkpoints.save(directory, self.model, self.config.features, v_max, normalizer, training)
@@ -252,6 +290,20 @@ class EvalAndCheckpoint(BaseCallback):
         atomic_write(self.out / checkpoints.CURVE, write)
 
 
+def make_model(config: TrainConfig, env: VecEnv, tensorboard: str | Path | None = None) -> PPO:
+    """``stable_baselines3.PPO`` with ``config``'s hyperparameters on ``env``."""
+    return PPO(
+        "MlpPolicy", env, seed=config.seed, device="cpu",
+        n_steps=config.n_steps, n_epochs=config.n_epochs,
+        batch_size=min(config.batch_size, config.n_steps * env.num_envs),
+        learning_rate=LinearDecay(config.learning_rate) if config.anneal else config.learning_rate,
+        gamma=config.gamma, gae_lambda=config.gae_lambda,
+        clip_range=config.clip_range, ent_coef=config.ent_coef,
+        policy_kwargs={"net_arch": list(config.net_arch), "log_std_init": config.log_std_init},
+        tensorboard_log=None if tensorboard is None else str(tensorboard), verbose=0,
+    )  # fmt: skip
+
+
 def train(
     config: TrainConfig,
     out: str | Path,
@@ -266,17 +318,13 @@ def train(
     if config.normalize or config.scale_reward:
         env = VecNormalize(env, norm_obs=config.normalize, norm_reward=config.scale_reward,
                            gamma=config.gamma)  # fmt: skip
-    model = PPO(
-        "MlpPolicy", env, seed=config.seed, device="cpu",
-        n_steps=config.n_steps, n_epochs=config.n_epochs,
-        batch_size=min(config.batch_size, config.n_steps * env.num_envs),
-        learning_rate=LinearDecay(config.learning_rate) if config.anneal else config.learning_rate,
-        gamma=config.gamma, gae_lambda=config.gae_lambda,
-        clip_range=config.clip_range, ent_coef=config.ent_coef,
-        policy_kwargs={"net_arch": list(config.net_arch), "log_std_init": config.log_std_init},
-        tensorboard_log=None if tensorboard is None else str(tensorboard), verbose=0,
-    )  # fmt: skip
-    callback = EvalAndCheckpoint(config, out, command)
+    model = make_model(config, env, tensorboard)
+    try:
+        init = None if config.init is None else warm_start(model, env, config)
+    except InitError:
+        env.close()
+        raise
+    callback = EvalAndCheckpoint(config, out, command, init)
     try:
         model.learn(config.timesteps, callback=CallbackList([callback]), progress_bar=progress)
     finally:
