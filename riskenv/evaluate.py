@@ -9,7 +9,8 @@ scenario's seed, 7 for the paper presets), or the grid of a sweep file
 §3.6, ``../shared/SPEC.md``) as Markdown. ``--out DIR`` appends each episode to
 DIR/episodes.csv (its trajectory .npz beside it) as it finishes, then writes
 summary.csv and results.json (:mod:`riskenv.results`); ``--resume`` skips the episodes
-done there; ``--plot`` adds the figures (:mod:`riskenv.plots`, :mod:`riskenv.report`).
+done there (and refuses a scenario defined otherwise than in DIR/scenarios.json,
+:func:`riskenv.report.record_scenarios`); ``--plot`` adds the figures (:mod:`riskenv.plots`, :mod:`riskenv.report`).
 ``--workers N`` and ``--backend ray`` (:mod:`riskenv.backends`) give the same results,
 episode by episode, as one process (bar the solve times). The same from Python::
 
@@ -39,7 +40,7 @@ from riskenv import sweep as sweeps
 from riskenv.backends import make_backend, run_tasks
 from riskenv.episodes import EpisodeTask, aggregate, check_count, group_records
 from riskenv.episodes import check_alpha as check_alpha  # the harness's check, re-exported
-from riskenv.report import EpisodeLog
+from riskenv.report import EpisodeLog, record_scenarios
 from riskenv.results import Results, run_meta
 from riskenv.scenario import Scenario
 from riskenv.sweep import PolicyEntry, Sweep
@@ -270,6 +271,8 @@ def execute(
     tasks = config.tasks()
     fps = max(1, round(1.0 / grid.scenarios[0].dt))
     backend = make_backend(config.backend, config.workers, config.address, config.video, fps)
+    if out is not None:
+        record_scenarios(Path(out), grid.describe()["scenarios"], resume)
     log = EpisodeLog(Path(out) / "episodes.csv", resume) if out is not None else None
     try:
         done = log.done if log is not None else set()

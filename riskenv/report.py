@@ -45,6 +45,7 @@ from riskenv.results import (
     atomic_write,
     csv_line,
     format_table,
+    to_json,
     write_summary,
     write_trajectory,
 )
@@ -102,6 +103,34 @@ def read_episodes(path: Path) -> list[EpisodeRecord]:
     """The records of episodes.csv, one per episode key (the last row of each)."""
     latest = {row_key(row): row for row in read_episode_rows(path)}
     return [parse_record(row) for row in latest.values()]
+
+
+SCENARIOS_FILE = "scenarios.json"
+"""Beside episodes.csv: the definition of every scenario its episodes ran in."""
+
+
+def record_scenarios(directory: Path, defined: dict[str, Any], resume: bool = False) -> None:
+    """Write ``defined`` ({name: scenario fields}) to ``directory/scenarios.json``; with
+    ``resume``, first refuse (:class:`DatasetError`) a scenario the file defines
+    otherwise, since its episodes would mix with ones of other settings (another
+    ``--max-steps``, say), and keep the file's other scenarios. The scenario's default
+    ``seed`` may differ (each episode's seed is in its key). A resumed directory
+    without the file (an older run) is taken as it is."""
+    path = directory / SCENARIOS_FILE
+    now = json.loads(json.dumps(to_json(defined)))  # tuples as lists, as read back
+    earlier = json.loads(path.read_text()) if resume and path.is_file() else {}
+    for name in now.keys() & earlier.keys():
+        changed = {k: (earlier[name].get(k), v) for k, v in now[name].items()
+                   if k != "seed" and earlier[name].get(k) != v}  # fmt: skip
+        if changed:
+            diff = ", ".join(f"{k}={old!r} there, {new!r} now" for k, (old, new) in changed.items())
+            raise DatasetError(
+                f"{directory / 'episodes.csv'} holds episodes of scenario {name!r} with other "
+                f"settings ({diff}): resume with the same settings, or start afresh "
+                "(--overwrite, or another --out)"
+            )
+    merged = {**earlier, **now}
+    atomic_write(path, lambda f: json.dump(merged, f, indent=2))
 
 
 class EpisodeLog:

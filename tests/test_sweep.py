@@ -5,161 +5,29 @@ import csv
 import logging
 import math
 import os
-import signal
-import subprocess
 import sys
-import time
 import types
-from pathlib import Path
-from typing import ClassVar
 
 import numpy as np
 import pytest
+from sweep_policies import (
+    GRID,
+    GRID_EPISODES,
+    ROOT,
+    TESTS,
+    metrics,
+    policy_grid,
+    read_rows,
+    run_cli,
+    run_sweep,
+    sweep_file,
+)
 
-from riskenv import report
 from riskenv.backends import RayBackend
 from riskenv.episodes import EpisodeTask, run_episode
 from riskenv.evaluate import main, run
 from riskenv.scenario import Scenario
 from riskenv.sweep import SweepError, parse
-
-ROOT = Path(__file__).resolve().parent.parent
-TESTS = Path(__file__).resolve().parent
-SOLVE_TIMES = ("mean_solve_ms", "p95_solve_ms")
-GRID = """
-alphas = [0.9, 0.99]
-seeds = {start = 3, count = 3}
-
-[[policy]]
-name = "random"
-
-[[policy]]
-name = "test_sweep:Steady"
-options = {gain = 0.5}
-
-[[scenario]]
-name = "paper-3r2o"
-overrides = {max_steps = 15}
-
-[[scenario]]
-name = "crossing"
-overrides = {max_steps = 10}
-"""
-# 2 scenarios × (random once + Steady at two α) × 3 seeds
-GRID_EPISODES = 18
-
-
-class Steady:
-    """Drives at the goal at ``gain`` × full speed; reports one fake solve of α ms per act."""
-
-    def __init__(self, alpha: float = 0.5, gain: float = 1.0) -> None:
-        self.alpha, self.gain = alpha, gain
-
-    def reset(self, env, seed=None):
-        self.layout, self.sc, self.calls = env.observation_layout, env.scenario, 0
-
-    def act(self, observations):
-        self.calls += 1
-        actions = {}
-        for agent, vector in observations.items():
-            seen = self.layout.decode(vector)
-            step = self.gain * (seen.goal - seen.position) / self.sc.dt
-            actions[agent] = np.clip(step, -self.sc.v_max, self.sc.v_max).astype(np.float32)
-        return actions
-
-    def statistics(self):
-        return {"solve_times_s": [self.alpha * 1e-3] * self.calls}
-
-
-class Counted(Steady):
-    """Steady, noting every episode it starts; Ctrl-C (KeyboardInterrupt) on seed
-    ``INTERRUPT_AT``, as a user's would land mid-sweep."""
-
-    RUNS: ClassVar[list] = []
-    INTERRUPT_AT = None
-
-    def reset(self, env, seed=None):
-        if seed == Counted.INTERRUPT_AT:
-            raise KeyboardInterrupt
-        Counted.RUNS.append(seed)
-        super().reset(env, seed)
-
-
-class RaisesOnSeed(Steady):
-    """Steady; raises on its second act in the episode of seed 4."""
-
-    def reset(self, env, seed=None):
-        super().reset(env, seed)
-        self.seed = seed
-
-    def act(self, observations):
-        if self.seed == 4 and self.calls == 1:
-            raise RuntimeError("boom on seed 4")
-        return super().act(observations)
-
-
-class DiesOnSeed(Steady):
-    """Steady; on the ``seeds`` given notes the attempt in the file ``log`` and kills
-    its process."""
-
-    def __init__(self, alpha: float = 0.5, log: str = "", seeds: tuple = (4,)) -> None:
-        super().__init__(alpha)
-        self.log, self.seeds = log, seeds
-
-    def reset(self, env, seed=None):
-        if seed in self.seeds:
-            with open(self.log, "a") as f:
-                f.write(f"{os.getpid()}\n")
-            os._exit(1)
-        super().reset(env, seed)
-
-
-class Sleepy(Steady):
-    """Steady, but each episode starts with a nap (a slow controller)."""
-
-    def reset(self, env, seed=None):
-        time.sleep(0.3)
-        super().reset(env, seed)
-
-
-def sweep_file(tmp_path, text, name="sweep.toml"):
-    path = tmp_path / name
-    path.write_text(text)
-    return str(path)
-
-
-def policy_grid(policy, seeds="{start = 3, count = 3}", options="{}", steps=8):
-    return f"""seeds = {seeds}
-[[policy]]
-name = "{policy}"
-options = {options}
-[[scenario]]
-name = "paper-3r2o"
-overrides = {{max_steps = {steps}}}
-"""
-
-
-def run_sweep(tmp_path, text, *flags):
-    """``main`` on the sweep ``text`` into tmp_path/out; (exit code, out)."""
-    out = tmp_path / "out"
-    return main(["--sweep", sweep_file(tmp_path, text), "--out", str(out), "--quiet", *flags]), out
-
-
-def read_rows(out):
-    with open(Path(out) / "episodes.csv", newline="") as f:
-        return list(csv.DictReader(f))
-
-
-def metrics(out):
-    """The rows of episodes.csv without the solve times."""
-    return [{k: v for k, v in row.items() if k not in SOLVE_TIMES} for row in read_rows(out)]
-
-
-def run_cli(*argv):
-    return subprocess.run(
-        [sys.executable, "-m", *argv], cwd=ROOT, capture_output=True, text=True, timeout=120,
-        check=False,
-    )  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -205,12 +73,12 @@ def test_the_example_sweep_is_the_documented_grid():
         (GRID.replace("{start = 3, count = 3}", "[3, 4, 3]"), ":3: key 'seeds[2]': seed 3 is listed twice"),
         (GRID.replace('name = "random"', 'name = "randm"'), ":6: key 'policy[0].name': unknown policy 'randm'; known policies: "),
         (GRID.replace('name = "random"', "name = 3"), ":6: key 'policy[0].name': expected a non-empty string, got 3"),
-        (GRID.replace("gain = 0.5", "gian = 0.5"), ":10: key 'policy[1].options.gian': policy 'test_sweep:Steady' does not take option(s) 'gian'"),
+        (GRID.replace("gain = 0.5", "gian = 0.5"), ":10: key 'policy[1].options.gian': policy 'sweep_policies:Steady' does not take option(s) 'gian'"),
         (GRID.replace("options =", "option ="), ":10: key 'policy[1].option': unknown key; expected one of name, options, label"),
         (GRID.replace('"crossing"', '"crosing"'), ":17: key 'scenario[1].name': unknown scenario 'crosing'"),
         (GRID.replace("max_steps = 10", "max_step = 10"), ":18: key 'scenario[1].overrides.max_step': unknown scenario field(s) 'max_step'"),
         (GRID.replace("max_steps = 10", "max_steps = -1"), ":18: key 'scenario[1].overrides.max_steps': scenario max_steps must be"),
-        (GRID.replace('"test_sweep:Steady"\noptions = {gain = 0.5}', '"random"'), ":8: key 'policy[1]': row name 'random' is already that of policy[0]; give a label"),
+        (GRID.replace('"sweep_policies:Steady"\noptions = {gain = 0.5}', '"random"'), ":8: key 'policy[1]': row name 'random' is already that of policy[0]; give a label"),
         (GRID.split("[[scenario]]")[0], ": key 'scenario': missing; expected at least one [[scenario]] table"),
     ],
     ids=["syntax", "unknown-key", "bad-alpha", "alpha-type", "seeds-type", "seed-count", "seed-twice",
@@ -236,15 +104,15 @@ def test_a_sweep_writes_one_row_per_episode_and_a_summary(one_process):
     keys = [(r["scenario"], r["policy"], r["alpha"], r["seed"]) for r in rows]
     assert keys[:4] == [
         ("paper-3r2o", "random", "", "3"), ("paper-3r2o", "random", "", "4"),
-        ("paper-3r2o", "random", "", "5"), ("paper-3r2o", "test_sweep:Steady[gain=0.5]", "0.9", "3"),
+        ("paper-3r2o", "random", "", "5"), ("paper-3r2o", "sweep_policies:Steady[gain=0.5]", "0.9", "3"),
     ]  # fmt: skip
     assert {r["mpc_solves"] for r in rows if r["scenario"] == "crossing"} == {"10"}
     with open(one_process / "summary.csv", newline="") as f:
         summary = list(csv.DictReader(f))
     assert [(s["scenario"], s["policy"], s["alpha"], s["episodes"]) for s in summary] == [
         (sc, p, a, "3") for sc in ("paper-3r2o", "crossing")
-        for p, a in (("random", ""), ("test_sweep:Steady[gain=0.5]", "0.9"),
-                     ("test_sweep:Steady[gain=0.5]", "0.99"))
+        for p, a in (("random", ""), ("sweep_policies:Steady[gain=0.5]", "0.9"),
+                     ("sweep_policies:Steady[gain=0.5]", "0.99"))
     ]  # fmt: skip
     steady = summary[1]  # the fake solve time is α ms: α and the options reached the policy
     assert float(steady["mean_solve_ms"]) == pytest.approx(0.9)
@@ -262,46 +130,8 @@ def test_two_workers_give_the_same_episodes_as_one(one_process, tmp_path):
             np.testing.assert_array_equal(a["robots"], b["robots"])
 
 
-def test_resume_after_an_interrupt_runs_only_the_missing_episodes(tmp_path, capsys, monkeypatch):
-    sweep = sweep_file(tmp_path, policy_grid("test_sweep:Counted", "[3, 4, 5, 6]"))
-    out = str(tmp_path / "out")
-    monkeypatch.setattr(Counted, "RUNS", [])
-    monkeypatch.setattr(Counted, "INTERRUPT_AT", 5)
-    assert main(["--sweep", sweep, "--out", out, "--quiet"]) == 130
-    assert "episodes.csv keeps the finished episodes" in capsys.readouterr().err
-    assert Counted.RUNS == [3, 4] and [r["seed"] for r in read_rows(out)] == ["3", "4"]
-    assert report.main([out]) == 0  # the interrupted file is a dataset already
-    assert "| test_sweep:Counted | paper-3r2o | 0.95 | 0%      |" in capsys.readouterr().out
-    with open(Path(out) / "summary.csv", newline="") as f:
-        assert [row["episodes"] for row in csv.DictReader(f)] == ["2"]
-
-    monkeypatch.setattr(Counted, "RUNS", [])
-    monkeypatch.setattr(Counted, "INTERRUPT_AT", None)
-    assert main(["--sweep", sweep, "--out", out, "--resume", "--quiet"]) == 0
-    assert Counted.RUNS == [5, 6]  # only the missing episodes ran
-    assert [r["seed"] for r in read_rows(out)] == ["3", "4", "5", "6"]
-    assert "ran 2 episodes" in capsys.readouterr().err
-
-
-def test_resume_skips_whole_rows_and_reruns_failed_and_torn_ones(
-    one_process, tmp_path, monkeypatch
-):
-    grid = GRID.replace("test_sweep:Steady", "test_sweep:Counted")
-    assert run_sweep(tmp_path, grid)[0] == 0
-    out, full = tmp_path / "out", metrics(tmp_path / "out")
-    lines = (out / "episodes.csv").read_text().splitlines(keepends=True)
-    failed = lines[5].split(",")
-    failed[-1] = "RuntimeError: earlier failure\n"
-    # header, rows 1–4 (random 3–5, Counted α 0.9 seed 3), row 5 failed, half of row 6
-    (out / "episodes.csv").write_text("".join([*lines[:5], ",".join(failed), lines[6][:20]]))
-    monkeypatch.setattr(Counted, "RUNS", [])
-    assert run_sweep(tmp_path, grid, "--resume")[0] == 0
-    assert len(Counted.RUNS) == 12 - 1  # every Counted episode but the one kept whole
-    assert metrics(out) == full  # the same dataset, in grid order, one row per episode
-
-
 def test_an_episode_that_raises_is_one_failed_row_and_the_sweep_finishes(tmp_path, capsys):
-    code, out = run_sweep(tmp_path, policy_grid("test_sweep:RaisesOnSeed"))
+    code, out = run_sweep(tmp_path, policy_grid("sweep_policies:RaisesOnSeed"))
     assert code == 1
     rows = read_rows(out)
     assert [r["seed"] for r in rows] == ["3", "4", "5"]
@@ -314,31 +144,13 @@ def test_an_episode_that_raises_is_one_failed_row_and_the_sweep_finishes(tmp_pat
     assert summary["episodes"] == "3" and float(summary["success_rate"]) < 1
 
 
-def test_ctrl_c_leaves_whole_rows(tmp_path):
-    sweep = sweep_file(tmp_path, policy_grid("tests.test_sweep:Sleepy", "{start = 0, count = 40}"))
-    out = tmp_path / "out"
-    argv = [sys.executable, "-m", "riskenv.evaluate", "--sweep", sweep, "--out", str(out)]
-    proc = subprocess.Popen(argv, cwd=ROOT, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (
-        (out / "episodes.csv").exists() and len(read_rows(out)) >= 2
-    ):
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    text = (out / "episodes.csv").read_text()
-    assert text.endswith("\n") and 2 <= len(read_rows(out)) < 40
-    assert all(len(r) == 15 and None not in r.values() for r in read_rows(out))
-
-
 def test_report_redraws_the_summary_and_figures_from_the_files(one_process, tmp_path):
     out = tmp_path / "copy"
     out.mkdir()
     (out / "episodes.csv").write_bytes((one_process / "episodes.csv").read_bytes())
     done = run_cli("riskenv.report", str(out))
     assert done.returncode == 0, done.stderr
-    assert "| test_sweep:Steady[gain=0.5] | crossing   | 0.99 |" in done.stdout
+    assert "| sweep_policies:Steady[gain=0.5] | crossing   | 0.99 |" in done.stdout
     assert (out / "summary.csv").read_text() == (one_process / "summary.csv").read_text()
     pngs = sorted(p.name for p in out.glob("*.png"))
     assert pngs == ["comparison_crossing.png", "comparison_paper-3r2o.png",
@@ -352,7 +164,7 @@ def test_plot_draws_the_summary_figures_of_every_scenario(tmp_path):
     assert code == 0
     names = {p.name for p in out.glob("*.png")}
     assert {"tradeoff_crossing.png", "comparison_paper-3r2o.png"} <= names
-    assert "trajectory_test_sweep-Steady-gain-0.5-_a0.99_crossing_s3.png" in names
+    assert "trajectory_sweep_policies-Steady-gain-0.5-_a0.99_crossing_s3.png" in names
 
 
 # ----------------------------------------------------------------------------- faults
@@ -360,7 +172,7 @@ def test_plot_draws_the_summary_figures_of_every_scenario(tmp_path):
 
 def test_a_dying_local_worker_is_retried_once_then_recorded_failed(tmp_path):
     log = tmp_path / "attempts"
-    grid = policy_grid("test_sweep:DiesOnSeed", "[3, 4, 5, 6]", f'{{log = "{log}"}}')
+    grid = policy_grid("sweep_policies:DiesOnSeed", "[3, 4, 5, 6]", f'{{log = "{log}"}}')
     code, out = run_sweep(tmp_path, grid, "--workers", "2")
     assert code == 1
     assert len(log.read_text().split()) == 2  # the first attempt, and one retry
@@ -372,7 +184,7 @@ def test_a_dying_local_worker_is_retried_once_then_recorded_failed(tmp_path):
 def test_processes_that_die_on_every_episode_are_not_respawned_for_each(tmp_path):
     log = tmp_path / "attempts"
     options = f'{{log = "{log}", seeds = [3, 4, 5, 6, 7, 8, 9, 10, 11, 12]}}'
-    grid = policy_grid("test_sweep:DiesOnSeed", "{start = 3, count = 10}", options)
+    grid = policy_grid("sweep_policies:DiesOnSeed", "{start = 3, count = 10}", options)
     code, out = run_sweep(tmp_path, grid, "--workers", "2")
     assert code == 1
     errors = [r["error"] for r in read_rows(out)]
@@ -385,33 +197,22 @@ def test_processes_that_die_on_every_episode_are_not_respawned_for_each(tmp_path
 def test_a_policy_that_kills_its_workers_does_not_stop_the_next_row(tmp_path):
     log = tmp_path / "attempts"
     options = f'{{log = "{log}", seeds = [3, 4, 5, 6, 7, 8]}}'
-    grid = policy_grid("test_sweep:DiesOnSeed", "{start = 3, count = 6}", options)
+    grid = policy_grid("sweep_policies:DiesOnSeed", "{start = 3, count = 6}", options)
     grid += '\n[[policy]]\nname = "random"\n'
     code, out = run_sweep(tmp_path, grid, "--workers", "2")
     assert code == 1
     rows = read_rows(out)
-    dying = [r for r in rows if r["policy"].startswith("test_sweep:DiesOnSeed[")]
+    dying = [r for r in rows if r["policy"].startswith("sweep_policies:DiesOnSeed[")]
     healthy = [r for r in rows if r["policy"] == "random"]
     assert len(dying) == 6 and all(r["error"].startswith("WorkerDied: ") for r in dying)
     assert len(healthy) == 6 and all(r["error"] == "" for r in healthy)
-
-
-class ExitsOnSeed:
-    """A policy that calls sys.exit on seed 4."""
-
-    def reset(self, env, seed=None):
-        if seed == 4:
-            sys.exit(3)
-
-    def act(self, observations):
-        return {a: np.zeros(2, dtype=np.float32) for a in observations}
 
 
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_a_policy_calling_sys_exit_fails_its_episode_and_the_sweep_goes_on(tmp_path, workers):
     code, out = run_sweep(
         tmp_path,
-        policy_grid("test_sweep:ExitsOnSeed", "{start = 2, count = 4}"),
+        policy_grid("sweep_policies:ExitsOnSeed", "{start = 2, count = 4}"),
         "--workers",
         workers,
     )
@@ -518,7 +319,7 @@ def test_ray_gives_the_same_episodes_as_one_process(ray_session, one_process, tm
 
 def test_a_dying_ray_worker_is_retried_once_then_recorded_failed(ray_session, tmp_path):
     log = tmp_path / "attempts"
-    grid = policy_grid("test_sweep:DiesOnSeed", "[3, 4, 5]", f'{{log = "{log}"}}')
+    grid = policy_grid("sweep_policies:DiesOnSeed", "[3, 4, 5]", f'{{log = "{log}"}}')
     code, out = run_sweep(tmp_path, grid, "--backend", "ray")
     assert code == 1
     assert len(log.read_text().split()) == 2  # Ray's one retry
@@ -526,16 +327,3 @@ def test_a_dying_ray_worker_is_retried_once_then_recorded_failed(ray_session, tm
     assert [r["error"].split(":")[0] for r in rows] == ["", "WorkerDied", ""]
     assert "WorkerCrashedError" in rows[1]["error"]
     assert not math.isnan(float(rows[0]["min_d_rr_m"]))
-
-
-def test_an_existing_dataset_is_kept_unless_resume_or_overwrite_is_given(tmp_path, capsys):
-    grid = policy_grid("random", "{start = 3, count = 2}")
-    assert run_sweep(tmp_path, grid)[0] == 0
-    before = (tmp_path / "out" / "episodes.csv").read_text()
-    with pytest.raises(SystemExit) as exit_:
-        run_sweep(tmp_path, grid)
-    assert exit_.value.code == 2
-    assert "already holds episodes: pass --resume" in capsys.readouterr().err
-    assert (tmp_path / "out" / "episodes.csv").read_text() == before  # untouched
-    assert run_sweep(tmp_path, grid, "--overwrite")[0] == 0
-    assert len(read_rows(tmp_path / "out")) == 2

@@ -1,0 +1,124 @@
+"""--resume: episodes.csv continued after an interrupt, torn and failed rows run again, a
+dataset kept unless asked, and a scenario defined otherwise refused."""
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from sweep_policies import (
+    GRID,
+    ROOT,
+    Counted,
+    metrics,
+    policy_grid,
+    read_rows,
+    run_sweep,
+    sweep_file,
+)
+
+from riskenv import report
+from riskenv.evaluate import main
+
+
+def test_resume_after_an_interrupt_runs_only_the_missing_episodes(tmp_path, capsys, monkeypatch):
+    sweep = sweep_file(tmp_path, policy_grid("sweep_policies:Counted", "[3, 4, 5, 6]"))
+    out = str(tmp_path / "out")
+    monkeypatch.setattr(Counted, "RUNS", [])
+    monkeypatch.setattr(Counted, "INTERRUPT_AT", 5)
+    assert main(["--sweep", sweep, "--out", out, "--quiet"]) == 130
+    assert "episodes.csv keeps the finished episodes" in capsys.readouterr().err
+    assert Counted.RUNS == [3, 4] and [r["seed"] for r in read_rows(out)] == ["3", "4"]
+    assert report.main([out]) == 0  # the interrupted file is a dataset already
+    assert "| sweep_policies:Counted | paper-3r2o | 0.95 | 0%      |" in capsys.readouterr().out
+    with open(Path(out) / "summary.csv", newline="") as f:
+        assert [row["episodes"] for row in csv.DictReader(f)] == ["2"]
+
+    monkeypatch.setattr(Counted, "RUNS", [])
+    monkeypatch.setattr(Counted, "INTERRUPT_AT", None)
+    assert main(["--sweep", sweep, "--out", out, "--resume", "--quiet"]) == 0
+    assert Counted.RUNS == [5, 6]  # only the missing episodes ran
+    assert [r["seed"] for r in read_rows(out)] == ["3", "4", "5", "6"]
+    assert "ran 2 episodes" in capsys.readouterr().err
+
+
+def test_resume_skips_whole_rows_and_reruns_failed_and_torn_ones(tmp_path, monkeypatch):
+    grid = GRID.replace("sweep_policies:Steady", "sweep_policies:Counted")
+    assert run_sweep(tmp_path, grid)[0] == 0
+    out, full = tmp_path / "out", metrics(tmp_path / "out")
+    lines = (out / "episodes.csv").read_text().splitlines(keepends=True)
+    failed = lines[5].split(",")
+    failed[-1] = "RuntimeError: earlier failure\n"
+    # header, rows 1–4 (random 3–5, Counted α 0.9 seed 3), row 5 failed, half of row 6
+    (out / "episodes.csv").write_text("".join([*lines[:5], ",".join(failed), lines[6][:20]]))
+    monkeypatch.setattr(Counted, "RUNS", [])
+    assert run_sweep(tmp_path, grid, "--resume")[0] == 0
+    assert len(Counted.RUNS) == 12 - 1  # every Counted episode but the one kept whole
+    assert metrics(out) == full  # the same dataset, in grid order, one row per episode
+
+
+def test_ctrl_c_leaves_whole_rows(tmp_path):
+    sweep = sweep_file(
+        tmp_path, policy_grid("tests.sweep_policies:Sleepy", "{start = 0, count = 40}")
+    )
+    out = tmp_path / "out"
+    argv = [sys.executable, "-m", "riskenv.evaluate", "--sweep", sweep, "--out", str(out)]
+    proc = subprocess.Popen(argv, cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (
+        (out / "episodes.csv").exists() and len(read_rows(out)) >= 2
+    ):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    text = (out / "episodes.csv").read_text()
+    assert text.endswith("\n") and 2 <= len(read_rows(out)) < 40
+    assert all(len(r) == 15 and None not in r.values() for r in read_rows(out))
+
+
+def test_an_existing_dataset_is_kept_unless_resume_or_overwrite_is_given(tmp_path, capsys):
+    grid = policy_grid("random", "{start = 3, count = 2}")
+    assert run_sweep(tmp_path, grid)[0] == 0
+    before = (tmp_path / "out" / "episodes.csv").read_text()
+    with pytest.raises(SystemExit) as exit_:
+        run_sweep(tmp_path, grid)
+    assert exit_.value.code == 2
+    assert "already holds episodes: pass --resume" in capsys.readouterr().err
+    assert (tmp_path / "out" / "episodes.csv").read_text() == before  # untouched
+    assert run_sweep(tmp_path, grid, "--overwrite")[0] == 0
+    assert len(read_rows(tmp_path / "out")) == 2
+
+
+def test_resume_refuses_a_scenario_defined_otherwise_naming_the_change(tmp_path, capsys):
+    assert run_sweep(tmp_path, policy_grid("random", "[3, 4]", steps=8))[0] == 0
+    out = tmp_path / "out"
+    before = (out / "episodes.csv").read_text()
+    with pytest.raises(SystemExit) as exit_:
+        run_sweep(tmp_path, policy_grid("random", "[3, 4, 5]", steps=9), "--resume")
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2
+    assert "holds episodes of scenario 'paper-3r2o' with other settings" in err
+    assert "max_steps=8 there, 9 now" in err
+    assert (out / "episodes.csv").read_text() == before  # untouched
+
+
+def test_resume_may_add_seeds_and_scenarios_and_records_them_all(tmp_path):
+    assert run_sweep(tmp_path, policy_grid("random", "[3]"))[0] == 0
+    crossing = policy_grid("random", "[3, 4]") + '[[scenario]]\nname = "crossing"\n'
+    assert run_sweep(tmp_path, crossing, "--resume")[0] == 0
+    defined = json.loads((tmp_path / "out" / report.SCENARIOS_FILE).read_text())
+    assert set(defined) == {"paper-3r2o", "crossing"} and defined["paper-3r2o"]["max_steps"] == 8
+    assert len(read_rows(tmp_path / "out")) == 4
+
+
+def test_resume_of_a_run_without_scenarios_json_goes_on_and_writes_it(tmp_path):
+    assert run_sweep(tmp_path, policy_grid("random", "[3]"))[0] == 0
+    (tmp_path / "out" / report.SCENARIOS_FILE).unlink()  # as an older version left it
+    assert run_sweep(tmp_path, policy_grid("random", "[3, 4]", steps=9), "--resume")[0] == 0
+    assert (tmp_path / "out" / report.SCENARIOS_FILE).is_file()
+    assert [r["seed"] for r in read_rows(tmp_path / "out")] == ["3", "4"]
