@@ -18,7 +18,8 @@ same outcomes, bar the solve times. BLAS runs on one thread everywhere
     episode is recorded as failed (:class:`WorkerDied`); the others go on in a new pool.
     If every one of them dies alone too, processes cannot run these episodes at all
     (a crash on import, a ``__main__`` a child cannot import): the episodes left are
-    recorded as failed without being run, rather than killing a process each.
+    recorded as failed without being run, rather than killing a process each. On
+    Linux the workers end with the harness even when it is killed (SIGKILL).
 ``ray``
     One Ray task per episode, ``max_retries=1``: a task whose worker dies is retried
     once by Ray, then recorded as failed. It runs on the cluster at ``address``; else on
@@ -184,7 +185,29 @@ class LocalBackend:
 
 
 def _spawn_pool(workers: int) -> ProcessPoolExecutor:
-    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    return ProcessPoolExecutor(
+        workers, mp_context=multiprocessing.get_context("spawn"),
+        initializer=die_with_parent, initargs=(os.getpid(),),
+    )  # fmt: skip
+
+
+def die_with_parent(parent: int) -> None:
+    """In a pool worker: ask Linux to send SIGTERM when the harness dies, so that a
+    harness killed with SIGKILL leaves no workers running episodes for nobody (the
+    pool's own shutdown covers every other exit). Elsewhere a no-op."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0) != 0:  # pragma: no cover
+        return  # refused: a killed harness's workers end after the episode in hand
+    if os.getppid() != parent:  # the harness died before the request took effect
+        os._exit(1)
+
+
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
 def _result(future: Future[EpisodeOutcome], task: EpisodeTask) -> EpisodeOutcome | None:

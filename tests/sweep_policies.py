@@ -161,3 +161,18 @@ class ExitsOnSeed:
 
     def act(self, observations):
         return {a: np.zeros(2, dtype=np.float32) for a in observations}
+
+
+class NotesPidAndNaps(Steady):
+    """Steady; each episode writes its process id to the file ``log``, then naps
+    ``nap`` seconds (a worker busy when its harness is killed)."""
+
+    def __init__(self, alpha: float = 0.5, log: str = "", nap: float = 60.0) -> None:
+        super().__init__(alpha)
+        self.log, self.nap = log, nap
+
+    def reset(self, env, seed=None):
+        with open(self.log, "a") as f:
+            f.write(f"{os.getpid()}\n")
+        time.sleep(self.nap)
+        super().reset(env, seed)

@@ -5,7 +5,9 @@ import csv
 import logging
 import math
 import os
+import subprocess
 import sys
+import time
 import types
 
 import numpy as np
@@ -179,6 +181,37 @@ def test_a_dying_local_worker_is_retried_once_then_recorded_failed(tmp_path):
     rows = read_rows(out)
     assert [r["seed"] for r in rows] == ["3", "4", "5", "6"]
     assert [r["error"].split(":")[0] for r in rows] == ["", "WorkerDied", "", ""]
+
+
+def alive(pid):
+    """Whether process ``pid`` runs (a zombie no reaper has collected counts as ended)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_workers_end_when_the_harness_is_killed(tmp_path):
+    log = tmp_path / "pids"
+    grid = policy_grid("sweep_policies:NotesPidAndNaps", "[3, 4]", f'{{log = "{log}"}}')
+    argv = [sys.executable, "-m", "riskenv.evaluate", "--sweep", sweep_file(tmp_path, grid),
+            "--out", str(tmp_path / "out"), "--workers", "2", "--quiet"]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(TESTS)}
+    harness = subprocess.Popen(argv, cwd=ROOT, env=env, stderr=subprocess.DEVNULL)
+    deadline, pids = time.monotonic() + 60, []
+    while time.monotonic() < deadline and len(pids) < 2:
+        time.sleep(0.05)
+        pids = log.read_text().split() if log.exists() else []
+    assert len(pids) == 2, "the workers never started their episodes"
+    assert all(alive(int(p)) for p in pids)
+    harness.kill()  # SIGKILL: no cleanup runs in the harness
+    harness.wait(timeout=30)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and any(alive(int(p)) for p in pids):
+        time.sleep(0.05)
+    assert not any(alive(int(p)) for p in pids)
 
 
 def test_processes_that_die_on_every_episode_are_not_respawned_for_each(tmp_path):
