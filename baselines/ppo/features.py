@@ -168,12 +168,14 @@ def features(
     other_velocities: np.ndarray,
     scenario: Scenario,
     config: FeatureConfig,
+    frame: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The feature vector of one robot (float32, ``config.size``); see the module doc."""
+    """The feature vector of one robot (float32, ``config.size``); see the module doc.
+    ``frame``: :func:`goal_frame` of ``position`` and ``goal`` if the caller has it."""
     v_max, r_robot = scenario.v_max, scenario.robot_radius
     width, height = scenario.workspace
     distance = float(np.hypot(*(goal - position)))
-    frame = goal_frame(position, goal)
+    frame = goal_frame(position, goal) if frame is None else frame
     x, y = position
     walls = np.array([x, width - x, y, height - y]) - r_robot
     own = frame @ velocity / v_max
@@ -235,7 +237,7 @@ class FeatureEncoder:
         """Robot ``robot``'s features from its observation of this step."""
         seen = self.layout.decode(observation)
         sc = self.scenario
-        self._frames[robot] = goal_frame(seen.position, seen.goal)
+        self._frames[robot] = frame = goal_frame(seen.position, seen.goal)
         if sc.n_obstacles:
             belief = self._beliefs.get(robot)
             if belief is None:
@@ -248,7 +250,7 @@ class FeatureEncoder:
             mean = vel = np.zeros((0, 2))
         return features(
             seen.position, seen.velocity, seen.goal, mean, vel,
-            seen.other_positions, seen.other_velocities, sc, self.config,
+            seen.other_positions, seen.other_velocities, sc, self.config, frame,
         )  # fmt: skip
 
     def encode_all(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
