@@ -22,7 +22,8 @@ same outcomes, bar the solve times. BLAS runs on one thread everywhere
     Linux the workers end with the harness even when it is killed (SIGKILL).
 ``ray``
     One Ray task per episode, ``max_retries=1``: a task whose worker dies is retried
-    once by Ray, then recorded as failed. It runs on the cluster at ``address``; else on
+    once by Ray, then recorded as failed (:class:`WorkerDied`; other Ray errors are
+    recorded as themselves). It runs on the cluster at ``address``; else on
     the Ray this process has already initialised; else on a local Ray started for the
     run with ``workers`` CPUs (default: all), shut down afterwards. Tasks get
     :data:`~riskenv.episodes.BLAS_THREAD_VARIABLES` = 1 and this process's code
@@ -378,9 +379,19 @@ def _run_ray_tasks(ray: Any, tasks: Sequence[EpisodeTask], finished: Finished) -
 
 
 def _ray_outcome(ray: Any, ref: Any, task: EpisodeTask) -> EpisodeOutcome:
+    """The task's outcome; a failed record naming Ray's error when there is none: the
+    worker died twice (max_retries=1), as :class:`WorkerDied`, or another Ray error
+    (a runtime_env that cannot be set up, an object lost, a cancelled task) as itself."""
     try:
         return ray.get(ref)
-    except ray.exceptions.RayError as err:  # the worker died, twice (max_retries=1)
+    except ray.exceptions.RayError as err:
+        deaths = tuple(getattr(ray.exceptions, n) for n in RAY_DEATHS if hasattr(ray.exceptions, n))
+        if not (deaths and isinstance(err, deaths)):
+            return failed_outcome(task, err)
         first = str(err).strip().splitlines()[0] if str(err).strip() else ""
         died = WorkerDied(f"the Ray task failed, also when retried: {type(err).__name__}: {first}")
         return failed_outcome(task, died)
+
+
+RAY_DEATHS = ("WorkerCrashedError", "NodeDiedError", "LocalRayletDiedError")
+"""The ``ray.exceptions`` that mean the process running the episode died."""

@@ -25,7 +25,7 @@ from sweep_policies import (
     sweep_file,
 )
 
-from riskenv.backends import RayBackend
+from riskenv.backends import RayBackend, _ray_outcome
 from riskenv.episodes import EpisodeTask, run_episode
 from riskenv.evaluate import main, run
 from riskenv.scenario import Scenario
@@ -277,9 +277,8 @@ class FakeRay(types.SimpleNamespace):
     """Just enough of ``ray`` to see how the backend starts, uses and stops it."""
 
     def __init__(self, initialised):
-        super().__init__(
-            calls=[], up=initialised, exceptions=types.SimpleNamespace(RayError=OSError)
-        )
+        errors = types.SimpleNamespace(RayError=OSError, WorkerCrashedError=ConnectionError)
+        super().__init__(calls=[], up=initialised, exceptions=errors)
 
     def is_initialized(self):
         return self.up
@@ -342,6 +341,26 @@ def test_the_ray_backend_starts_and_stops_ray_only_when_it_must(
     env = options["runtime_env"]["env_vars"]
     assert env["OMP_NUM_THREADS"] == env["OPENBLAS_NUM_THREADS"] == env["MKL_NUM_THREADS"] == "1"
     assert str(TESTS) in env["PYTHONPATH"].split(os.pathsep)  # module:Class policies import
+
+
+@pytest.mark.parametrize(
+    ("raised", "recorded"),
+    [
+        (ConnectionError("worker crashed\nmore lines"), "WorkerDied: the Ray task failed, also "
+         "when retried: ConnectionError: worker crashed"),
+        (OSError("runtime_env cannot be set up"), "OSError: runtime_env cannot be set up"),
+    ],
+)  # fmt: skip
+def test_a_ray_error_is_recorded_as_a_death_only_when_the_worker_died(raised, recorded):
+    fake = FakeRay(True)
+    task = EpisodeTask("random", None, Scenario(), 3)
+
+    def get(ref):
+        raise raised
+
+    fake.get = get
+    record = _ray_outcome(fake, None, task).record
+    assert record.error.startswith(recorded) and not record.success
 
 
 def test_ray_gives_the_same_episodes_as_one_process(ray_session, one_process, tmp_path):
