@@ -37,6 +37,10 @@ def test_a_smoke_run_writes_a_checkpoint_with_how_it_was_trained(smoke):
     steps = [int(line.split(",")[0]) for line in curve[1:]]
     assert curve[0].startswith("timesteps,") and steps == sorted(steps) and steps[0] >= 1500
     assert meta["training"]["evaluation"]["scenario"] == "paper-3r2o"
+    last = json.loads((smoke / "last" / "checkpoint.json").read_text())["training"]
+    final = curve[-1].split(",")
+    assert last["timesteps"] == int(final[0])  # last/ holds the newest, with its validation
+    assert last["evaluation"]["success_rate"] == float(final[2])
 
 
 def test_the_smoke_checkpoint_acts_through_the_harness(smoke):

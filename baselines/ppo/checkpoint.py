@@ -68,15 +68,22 @@ def save(
         atomic_write(out / NORMALIZER, lambda f: pickle.dump(normalizer, f), mode="wb")
     else:
         (out / NORMALIZER).unlink(missing_ok=True)
+    return write_meta(out, features, v_max, normalizer is not None, training)
+
+
+def write_meta(
+    directory: Path, features: FeatureConfig, v_max: float, normalize: bool, training: dict
+) -> Path:
+    """Write ``directory/checkpoint.json`` alone (atomically), beside a saved model."""
     meta = {
         "format": FORMAT,
         "features": features.as_dict(),
         "v_max": v_max,
-        "normalize": normalizer is not None,
+        "normalize": normalize,
         "training": training,
     }
-    atomic_write(out / META, lambda f: json.dump(to_json(meta), f, indent=2))
-    return out
+    atomic_write(directory / META, lambda f: json.dump(to_json(meta), f, indent=2))
+    return directory
 
 
 def load_shared(path: str | os.PathLike[str]) -> Checkpoint:

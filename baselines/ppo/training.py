@@ -253,14 +253,15 @@ class EvalAndCheckpoint(BaseCallback):
         for key, value in result.items():
             self.logger.record(f"eval/{key}", value)
         self._write_curve()
-        self._save(last, point)
+        self._save(last, point, model=False)  # its model is the one just evaluated
         if result["success_rate"] > self.best:
             self.best = result["success_rate"]
             self._save(self.out, point)
         return point
 
-    def _save(self, directory: Path, point: dict[str, float]) -> None:
-        """The checkpoint in ``directory``, with ``point``, its validation, in its meta."""
+    def _save(self, directory: Path, point: dict[str, float], model: bool = True) -> None:
+        """The checkpoint in ``directory``, with ``point``, its validation, in its meta
+        (``model=False``: the meta alone, the model being saved there already)."""
         training = {
             "command": self.command,
             "config": asdict(self.config),
@@ -274,8 +275,11 @@ class EvalAndCheckpoint(BaseCallback):
         if self.init is not None:
             training["init"] = self.init  # how the starting checkpoint was trained
         normalizer = self._normalizer()
-        v_max = self.scenario.v_max
-        checkpoints.save(directory, self.model, self.config.features, v_max, normalizer, training)
+        v_max, features = self.scenario.v_max, self.config.features
+        if model:
+            checkpoints.save(directory, self.model, features, v_max, normalizer, training)
+        else:
+            checkpoints.write_meta(directory, features, v_max, normalizer is not None, training)
 
     def _normalizer(self) -> VecNormalize | None:
         """The observation normaliser acting needs (none when only rewards are scaled)."""
