@@ -14,6 +14,7 @@ from baselines.ppo.training import (
     TrainConfig,
     make_model,
     make_vec_env,
+    read_curve,
     train,
     warm_start,
 )
@@ -44,13 +45,14 @@ def test_warm_start_loads_the_checkpoint_network_over_random_weights(start):
     config = TrainConfig(scenarios=("paper-3r2o",), init=str(start), **TINY)
     model, env = fresh(config)
     before = weights(model)
-    training = warm_start(model, env, config)
+    loaded = warm_start(model, env, config)
     env.close()
     saved = weights(checkpoints.load(start).model)
     for got, want in zip(weights(model), saved, strict=True):
         np.testing.assert_array_equal(got, want)
     assert not all(np.array_equal(a, b) for a, b in zip(before, saved, strict=True))
-    assert training["command"] == "the start" and training["config"]["seed"] == 5
+    assert loaded.meta["training"]["command"] == "the start"
+    assert loaded.meta["training"]["config"]["seed"] == 5
 
 
 def test_a_fine_tuned_checkpoint_records_how_its_start_was_trained(start, tmp_path):
@@ -61,6 +63,26 @@ def test_a_fine_tuned_checkpoint_records_how_its_start_was_trained(start, tmp_pa
     assert training["command"] == "the fine-tuning"
     assert training["config"]["init"] == str(start)  # a Path is recorded as its string
     assert training["init"]["command"] == "the start"
+    assert training["stage"] == 1 and training["timesteps"] >= 500
+    before = training["init"]["total_timesteps"]
+    assert training["total_timesteps"] == before + training["timesteps"]
+    assert training["total_wall_time_s"] > training["init"]["total_wall_time_s"]
+
+
+def test_a_fine_tuned_curve_continues_its_start(start, tmp_path):
+    config = TrainConfig(scenarios=("paper-3r2o",), timesteps=500, eval_every=250,
+                         init=start, **TINY)  # fmt: skip
+    train(config, tmp_path, progress=False)
+    started_at = checkpoints.load(start).meta["training"]["total_timesteps"]
+    first = read_curve(start / checkpoints.CURVE, up_to=started_at)  # not what came after
+    curve = read_curve(tmp_path / checkpoints.CURVE)
+    assert str(curve[: len(first)]) == str(first)  # NaN != NaN: compare as text
+    assert {p["stage"] for p in first} == {0}
+    later = curve[len(first) :]
+    assert later and {p["stage"] for p in later} == {1}
+    steps = [p["timesteps"] for p in curve]
+    assert steps == sorted(steps) and later[0]["timesteps"] > first[-1]["timesteps"]
+    assert (tmp_path / "curve.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_the_cli_refuses_a_start_with_another_network_naming_it(start, tmp_path, capsys):

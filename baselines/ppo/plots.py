@@ -24,6 +24,12 @@ def plot_curve(curve_csv: str | Path, png: str | Path) -> Path:
     ax.plot(steps, [float(r["success_rate"]) for r in rows], "o-", label="success rate")
     collided = [float(r["collision_rate"]) for r in rows]
     ax.plot(steps, collided, "s--", label="episodes with a collision")
+    stages = [int(float(r.get("stage") or 0)) for r in rows]
+    for i in range(1, len(rows)):
+        if stages[i] != stages[i - 1]:  # a fine-tuning stage (--init) starts here
+            ax.axvline(steps[i - 1], color="grey", linestyle=":", label=None)
+            ax.annotate(f"stage {stages[i]}", (steps[i - 1], 0.02), rotation=90,
+                        ha="right", va="bottom", color="grey", fontsize=8)  # fmt: skip
     minutes = float(rows[-1]["wall_time_s"]) / 60
     ax.set(xlabel="robot-steps (millions)", ylabel="fraction of validation episodes",
            ylim=(-0.02, 1.02), title=f"PPO training ({minutes:.0f} min)")  # fmt: skip

@@ -14,6 +14,7 @@ the harness's 7 …), and keeps the best as the checkpoint in ``out``;
 from __future__ import annotations
 
 import csv
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -38,7 +39,10 @@ from riskenv.results import atomic_write
 
 POLICY = "baselines.ppo.policy:PPOPolicy"  # by path: no entry point needed to train
 EVAL_SEED = 1_000_000  # validation seeds: far from the harness's 7 … 106
-CURVE_FIELDS = ("timesteps", "wall_time_s", "success_rate", "collision_rate", "mean_time_s")
+CURVE_FIELDS = ("timesteps", "wall_time_s", "success_rate", "collision_rate", "mean_time_s",
+                "stage")  # fmt: skip
+"""Columns of curve.csv; timesteps and wall_time_s count from the first stage's start
+(stage 0 trained from scratch, stage k fine-tuned from stage k − 1 with ``init``)."""
 
 
 @dataclass(frozen=True)
@@ -74,13 +78,13 @@ class TrainConfig:
         how the old one was trained.
     """
 
-    scenarios: tuple[str, ...] = ("paper-3r2o", "paper-5r2o", "paper-5r4o")
+    scenarios: tuple[str, ...] = ("paper-3r2o",)
     eval_scenario: str | None = None
     timesteps: int = 6_000_000
     seed: int = 0
-    copies: int = 4
+    copies: int = 12
     n_steps: int = 128
-    batch_size: int = 1664
+    batch_size: int = 1152
     n_epochs: int = 10
     learning_rate: float = 3e-4
     anneal: bool = True
@@ -95,7 +99,7 @@ class TrainConfig:
     collision_weight: float = -10.0
     shaping: Shaping = field(default_factory=Shaping)
     eval_every: int = 250_000
-    eval_episodes: int = 30
+    eval_episodes: int = 100
     single_agent: bool = False
     others: str = "rvo"
     features: FeatureConfig = field(default_factory=FeatureConfig)
@@ -177,9 +181,9 @@ class InitError(ValueError):
     """``TrainConfig.init`` names a checkpoint this run cannot start from."""
 
 
-def warm_start(model: PPO, env: VecEnv, config: TrainConfig) -> dict[str, Any]:
+def warm_start(model: PPO, env: VecEnv, config: TrainConfig) -> checkpoints.Checkpoint:
     """Load ``config.init``'s network (and observation statistics) into ``model``;
-    returns how that checkpoint was trained. Errors name the checkpoint."""
+    returns that checkpoint. Errors name it."""
     try:
         start = checkpoints.load(config.init)  # "PPO checkpoint '…' does not exist", …
     except ValueError as err:
@@ -197,7 +201,20 @@ def warm_start(model: PPO, env: VecEnv, config: TrainConfig) -> dict[str, Any]:
                          f"{list(config.net_arch)}: {err}") from err  # fmt: skip
     if start.normalizer is not None and isinstance(env, VecNormalize):
         env.obs_rms = start.normalizer.obs_rms.copy()
-    return start.meta["training"]
+    return start
+
+
+def read_curve(path: Path, up_to: float = math.inf) -> list[dict[str, float]]:
+    """The points of a curve.csv up to ``up_to`` timesteps (none if there is no file); a
+    curve written before stages existed is stage 0."""
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    points = [{k: float(row.get(k) or 0) for k in CURVE_FIELDS} for row in rows]
+    for p in points:
+        p["timesteps"], p["stage"] = int(p["timesteps"]), int(p["stage"])
+    return [p for p in points if p["timesteps"] <= up_to]
 
 
 def versions() -> dict[str, str]:
@@ -216,16 +233,27 @@ class EvalAndCheckpoint(BaseCallback):
     """Every ``config.eval_every`` steps: evaluate, append to the curve, save last and best."""
 
     def __init__(
-        self, config: TrainConfig, out: Path, command: str, init: dict[str, Any] | None = None
+        self,
+        config: TrainConfig,
+        out: Path,
+        command: str,
+        start: checkpoints.Checkpoint | None = None,
     ) -> None:
         super().__init__()
-        self.config, self.out, self.command, self.init = config, out, command, init
+        self.config, self.out, self.command = config, out, command
+        # a fine-tuning run continues its start's curve and counts on from its totals
+        self.init = start.meta["training"] if start is not None else None
+        done = self.init or {}
+        self.stage = int(done.get("stage", 0)) + 1 if start is not None else 0
+        self.steps_before = int(done.get("total_timesteps", done.get("timesteps", 0)))
+        self.seconds_before = float(done.get("total_wall_time_s", done.get("wall_time_s", 0)))
+        earlier = read_curve(start.path / checkpoints.CURVE, self.steps_before) if start else []
         self.scenario = scenarios.get(config.evaluated_on)
         self.seeds = range(EVAL_SEED, EVAL_SEED + config.eval_episodes)
         self.best = -1.0
         self.next_eval = config.eval_every
         self.started = time.perf_counter()
-        self.curve: list[dict[str, float]] = []
+        self.curve: list[dict[str, float]] = earlier
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self.next_eval:
@@ -235,8 +263,13 @@ class EvalAndCheckpoint(BaseCallback):
         return True
 
     def _on_training_end(self) -> None:
-        if not self.curve or self.curve[-1]["timesteps"] != self.num_timesteps:
+        if not self.curve or self.curve[-1]["timesteps"] != self.total_timesteps:
             self.evaluate()
+
+    @property
+    def total_timesteps(self) -> int:
+        """Robot-steps since the first stage's start."""
+        return self.steps_before + self.num_timesteps
 
     def evaluate(self) -> dict[str, float]:
         """Save the network to ``out/last`` and run it through the harness itself."""
@@ -247,8 +280,9 @@ class EvalAndCheckpoint(BaseCallback):
             episodes=len(self.seeds), options={"checkpoint": str(last)},
         ).episodes  # fmt: skip
         result = validation_summary(records)
-        point = {"timesteps": self.num_timesteps,
-                 "wall_time_s": time.perf_counter() - self.started, **result}  # fmt: skip
+        point = {"timesteps": self.total_timesteps,
+                 "wall_time_s": self.seconds_before + time.perf_counter() - self.started,
+                 **result, "stage": self.stage}  # fmt: skip
         self.curve.append(point)
         for key, value in result.items():
             self.logger.record(f"eval/{key}", value)
@@ -262,11 +296,15 @@ class EvalAndCheckpoint(BaseCallback):
     def _save(self, directory: Path, point: dict[str, float], model: bool = True) -> None:
         """The checkpoint in ``directory``, with ``point``, its validation, in its meta
         (``model=False``: the meta alone, the model being saved there already)."""
+        seconds = time.perf_counter() - self.started
         training = {
             "command": self.command,
             "config": asdict(self.config),
+            "stage": self.stage,
             "timesteps": self.num_timesteps,
-            "wall_time_s": round(time.perf_counter() - self.started, 1),
+            "wall_time_s": round(seconds, 1),
+            "total_timesteps": self.total_timesteps,
+            "total_wall_time_s": round(self.seconds_before + seconds, 1),
             "cpus": torch.get_num_threads(),
             "versions": versions(),
             "evaluation": {"scenario": self.config.evaluated_on,
@@ -324,11 +362,11 @@ def train(
                            gamma=config.gamma)  # fmt: skip
     model = make_model(config, env, tensorboard)
     try:
-        init = None if config.init is None else warm_start(model, env, config)
+        start = None if config.init is None else warm_start(model, env, config)
     except InitError:
         env.close()
         raise
-    callback = EvalAndCheckpoint(config, out, command, init)
+    callback = EvalAndCheckpoint(config, out, command, start)
     try:
         model.learn(config.timesteps, callback=CallbackList([callback]), progress_bar=progress)
     finally:
