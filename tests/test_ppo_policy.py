@@ -5,6 +5,7 @@ import re
 import shutil
 import subprocess
 import sys
+from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ import pytest
 import riskenv
 from baselines.ppo import checkpoint as checkpoints
 from baselines.ppo.policy import PPOPolicy
+from baselines.ppo.training import TrainConfig, read_curve
 from riskenv import evaluate, registry
 
 SHIPPED = checkpoints.shipped()
@@ -41,6 +43,32 @@ def test_the_package_ships_a_checkpoint_with_how_it_was_trained():
     assert "--seed" in training["command"] and training["config"]["seed"] >= 0
     assert {"torch", "stable-baselines3", "numpy", "pymunk"} <= set(training["versions"])
     assert (SHIPPED / checkpoints.CURVE).is_file() and (SHIPPED / "curve.png").is_file()
+
+
+def test_every_stage_of_the_shipped_checkpoint_names_its_training_command():
+    training = json.loads((SHIPPED / checkpoints.META).read_text())["training"]
+    stages = []
+    while training is not None:  # fine-tuned (--init) from the stage before, down to 0
+        stages.append(training.get("stage", 0))
+        assert training["command"].startswith("python -m baselines.ppo train")
+        assert "--seed" in training["command"] and training["timesteps"] > 0
+        if training.get("init") is not None:
+            assert f"--init {training['config']['init']}" in training["command"]
+        training = training.get("init")
+    assert stages == list(range(len(stages) - 1, -1, -1))
+    curve = read_curve(SHIPPED / checkpoints.CURVE)
+    assert {p["stage"] for p in curve} == set(stages)  # the curve covers every stage
+
+
+def test_the_training_defaults_are_the_shipped_first_stage_but_for_its_seed():
+    training = json.loads((SHIPPED / checkpoints.META).read_text())["training"]
+    while training.get("init") is not None:
+        training = training["init"]
+    first = training["config"]
+    defaults = json.loads(json.dumps(asdict(TrainConfig(seed=first["seed"]))))
+    assert set(defaults) - set(first) <= {"init"}  # stage 0 was trained before --init existed
+    assert first == {k: defaults[k] for k in first}
+    assert defaults["init"] is None
 
 
 def test_ppo_is_registered_and_defaults_to_the_shipped_checkpoint(shipped_policy):

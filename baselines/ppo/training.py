@@ -48,7 +48,8 @@ CURVE_FIELDS = ("timesteps", "wall_time_s", "success_rate", "collision_rate", "m
 @dataclass(frozen=True)
 class TrainConfig:
     """Settings of a training run; a checkpoint stores them all. The defaults are the
-    shipped checkpoint's (``python -m baselines.ppo train --out DIR`` retrains it).
+    shipped checkpoint's first stage, but for its seed (1); its second stage
+    fine-tunes that with ``init`` (the README gives both commands).
 
     scenarios: scenario names to train on; ``copies`` copies of each run side by side.
     eval_scenario: where the periodic evaluation runs (``None``: the first scenario).
