@@ -14,7 +14,6 @@ from baselines.ppo.training import (
     TrainConfig,
     make_model,
     make_vec_env,
-    read_curve,
     train,
     warm_start,
 )
@@ -74,8 +73,10 @@ def test_a_fine_tuned_curve_continues_its_start(start, tmp_path):
                          init=start, **TINY)  # fmt: skip
     train(config, tmp_path, progress=False)
     started_at = checkpoints.load(start).meta["training"]["total_timesteps"]
-    first = read_curve(start / checkpoints.CURVE, up_to=started_at)  # not what came after
-    curve = read_curve(tmp_path / checkpoints.CURVE)
+    first = checkpoints.read_curve(
+        start / checkpoints.CURVE, up_to=started_at
+    )  # not what came after
+    curve = checkpoints.read_curve(tmp_path / checkpoints.CURVE)
     assert str(curve[: len(first)]) == str(first)  # NaN != NaN: compare as text
     assert {p["stage"] for p in first} == {0}
     later = curve[len(first) :]

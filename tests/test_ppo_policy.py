@@ -13,7 +13,7 @@ import pytest
 import riskenv
 from baselines.ppo import checkpoint as checkpoints
 from baselines.ppo.policy import PPOPolicy
-from baselines.ppo.training import TrainConfig, read_curve
+from baselines.ppo.training import TrainConfig
 from riskenv import evaluate, registry
 
 SHIPPED = checkpoints.shipped()
@@ -56,7 +56,7 @@ def test_every_stage_of_the_shipped_checkpoint_names_its_training_command():
             assert f"--init {training['config']['init']}" in training["command"]
         training = training.get("init")
     assert stages == list(range(len(stages) - 1, -1, -1))
-    curve = read_curve(SHIPPED / checkpoints.CURVE)
+    curve = checkpoints.read_curve(SHIPPED / checkpoints.CURVE)
     assert {p["stage"] for p in curve} == set(stages)  # the curve covers every stage
 
 

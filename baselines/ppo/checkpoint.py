@@ -17,7 +17,9 @@ only checkpoints you trust, as with any pickle.
 
 from __future__ import annotations
 
+import csv
 import json
+import math
 import os
 import pickle
 from dataclasses import dataclass
@@ -33,6 +35,10 @@ from riskenv.results import atomic_write, to_json
 
 FORMAT = "riskenv-ppo/1"
 MODEL, META, NORMALIZER, CURVE = "model.zip", "checkpoint.json", "vecnormalize.pkl", "curve.csv"
+CURVE_FIELDS = ("timesteps", "wall_time_s", "success_rate", "collision_rate", "mean_time_s",
+                "stage")  # fmt: skip
+"""Columns of curve.csv; timesteps and wall_time_s count from the first stage's start
+(stage 0 trained from scratch, stage k fine-tuned from stage k − 1 with ``init``)."""
 
 
 def shipped() -> Path:
@@ -84,6 +90,19 @@ def write_meta(
     }
     atomic_write(directory / META, lambda f: json.dump(to_json(meta), f, indent=2))
     return directory
+
+
+def read_curve(path: Path, up_to: float = math.inf) -> list[dict[str, float]]:
+    """The points of a curve.csv up to ``up_to`` timesteps (none if there is no file); a
+    curve written before stages existed is stage 0."""
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    points = [{k: float(row.get(k) or 0) for k in CURVE_FIELDS} for row in rows]
+    for p in points:
+        p["timesteps"], p["stage"] = int(p["timesteps"]), int(p["stage"])
+    return [p for p in points if p["timesteps"] <= up_to]
 
 
 def load_shared(path: str | os.PathLike[str]) -> Checkpoint:

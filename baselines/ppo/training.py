@@ -14,7 +14,6 @@ the harness's 7 …), and keeps the best as the checkpoint in ``out``;
 from __future__ import annotations
 
 import csv
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -39,10 +38,6 @@ from riskenv.results import atomic_write
 
 POLICY = "baselines.ppo.policy:PPOPolicy"  # by path: no entry point needed to train
 EVAL_SEED = 1_000_000  # validation seeds: far from the harness's 7 … 106
-CURVE_FIELDS = ("timesteps", "wall_time_s", "success_rate", "collision_rate", "mean_time_s",
-                "stage")  # fmt: skip
-"""Columns of curve.csv; timesteps and wall_time_s count from the first stage's start
-(stage 0 trained from scratch, stage k fine-tuned from stage k − 1 with ``init``)."""
 
 
 @dataclass(frozen=True)
@@ -205,19 +200,6 @@ def warm_start(model: PPO, env: VecEnv, config: TrainConfig) -> checkpoints.Chec
     return start
 
 
-def read_curve(path: Path, up_to: float = math.inf) -> list[dict[str, float]]:
-    """The points of a curve.csv up to ``up_to`` timesteps (none if there is no file); a
-    curve written before stages existed is stage 0."""
-    if not path.is_file():
-        return []
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    points = [{k: float(row.get(k) or 0) for k in CURVE_FIELDS} for row in rows]
-    for p in points:
-        p["timesteps"], p["stage"] = int(p["timesteps"]), int(p["stage"])
-    return [p for p in points if p["timesteps"] <= up_to]
-
-
 def versions() -> dict[str, str]:
     """Versions of the libraries a checkpoint depends on."""
     names = ("riskenv", "stable-baselines3", "torch", "gymnasium", "pettingzoo", "numpy", "pymunk")
@@ -248,7 +230,8 @@ class EvalAndCheckpoint(BaseCallback):
         self.stage = int(done.get("stage", 0)) + 1 if start is not None else 0
         self.steps_before = int(done.get("total_timesteps", done.get("timesteps", 0)))
         self.seconds_before = float(done.get("total_wall_time_s", done.get("wall_time_s", 0)))
-        earlier = read_curve(start.path / checkpoints.CURVE, self.steps_before) if start else []
+        curve = start.path / checkpoints.CURVE if start is not None else None
+        earlier = checkpoints.read_curve(curve, self.steps_before) if curve is not None else []
         self.scenario = scenarios.get(config.evaluated_on)
         self.seeds = range(EVAL_SEED, EVAL_SEED + config.eval_episodes)
         self.best = -1.0
@@ -326,9 +309,9 @@ class EvalAndCheckpoint(BaseCallback):
 
     def _write_curve(self) -> None:
         def write(f: Any) -> None:
-            writer = csv.DictWriter(f, CURVE_FIELDS)
+            writer = csv.DictWriter(f, checkpoints.CURVE_FIELDS)
             writer.writeheader()
-            writer.writerows({k: p[k] for k in CURVE_FIELDS} for p in self.curve)
+            writer.writerows({k: p[k] for k in checkpoints.CURVE_FIELDS} for p in self.curve)
 
         atomic_write(self.out / checkpoints.CURVE, write)
 
