@@ -272,8 +272,9 @@ def execute(
     tasks = config.tasks()
     fps = max(1, round(1.0 / grid.scenarios[0].dt))
     backend = make_backend(config.backend, config.workers, config.address, config.video, fps)
+    described = grid.describe()
     if out is not None:
-        record_scenarios(Path(out), grid.describe()["scenarios"], resume)
+        record_scenarios(Path(out), described["scenarios"], resume)
     log = EpisodeLog(Path(out) / "episodes.csv", resume) if out is not None else None
     try:
         done = log.done if log is not None else set()
@@ -286,7 +287,7 @@ def execute(
         if log is not None:
             log.close()
     rows = [aggregate(group) for group in group_records(records)]
-    settings = {**grid.describe(), "overrides": dict(config.overrides), "workers": config.workers,
+    settings = {**described, "overrides": dict(config.overrides), "workers": config.workers,
                 "backend": config.backend, "address": config.address,
                 "resumed_episodes": len(tasks) - len(todo)}  # fmt: skip
     meta = run_meta(command or shlex.join(sys.orig_argv), settings, records)

@@ -46,6 +46,7 @@ from riskenv.results import (
     csv_line,
     format_table,
     to_json,
+    write_json,
     write_summary,
     write_trajectory,
 )
@@ -129,8 +130,7 @@ def record_scenarios(directory: Path, defined: dict[str, Any], resume: bool = Fa
                 f"settings ({diff}): resume with the same settings, or start afresh "
                 "(--overwrite, or another --out)"
             )
-    merged = {**earlier, **now}
-    atomic_write(path, lambda f: json.dump(merged, f, indent=2))
+    write_json(path, {**earlier, **now})
 
 
 class EpisodeLog:
