@@ -33,7 +33,9 @@ class CostWeights:
         terminal: on the extra ||p_N − g||²; keeps the plan going when far from g.
         effort: on Σ_k ||u_k||² ((m/s)⁻²); small, so that v_max is actually used.
         smooth: on Σ_k ||u_k − u_{k−1}||², u_{−1} = the command applied last step.
-        obstacle: on Σ_i Σ_j max(0, R_safe_ij − d_ij)², d_ij = ||p_i − μ_ij||.
+        obstacle: on Σ_i Σ_j max(0, R_safe_ij − d_ij)², d_ij = ||p_i − μ_ij||_G, the
+            Euclidean distance, or with ``obstacle_metric`` G_ij the elliptical one
+            sqrt(eᵀ G e) (the ``"ellipse"`` inflation).
         robot: on Σ_i Σ_r max(0, R_rr − ||p_i − q_ri||)².
         wall: on Σ_i Σ_axis max(0, lo − p_i)² + max(0, p_i − hi)².
 
@@ -84,6 +86,10 @@ class PlanningProblem:
         others: (R, N, 2) the other robots' planned positions at steps 1…N.
         r_rr: R_rr robot–robot separation in m (§3.4).
         lower, upper: (2,) lowest and highest allowed robot centre (wall + radius + margin).
+        obstacle_metric: (N, M, 2, 2) symmetric positive definite G_ij per step and
+            obstacle, or ``None`` for the identity: the distance to obstacle j at step i
+            is then d_ij = sqrt(eᵀ G_ij e), e = p_i − μ_ij, so that the penalised set
+            d_ij < R_safe_ij is an ellipse (:func:`controllers.risk.ellipse_inflation`).
     """
 
     position: np.ndarray
@@ -96,8 +102,16 @@ class PlanningProblem:
     r_rr: float
     lower: np.ndarray
     upper: np.ndarray
+    obstacle_metric: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        n_steps, n_obs = (
+            np.shape(self.obstacle_means)[:2] if np.ndim(self.obstacle_means) == 3 else (0, 0)
+        )
+        if self.obstacle_metric is None:  # Euclidean distances: G = I for every disc
+            object.__setattr__(
+                self, "obstacle_metric", np.broadcast_to(np.eye(2), (n_steps, n_obs, 2, 2))
+            )
         for name in _ARRAYS:  # private read-only copies: the derived arrays below stay valid
             value = np.array(getattr(self, name), dtype=float)
             value.setflags(write=False)
@@ -112,6 +126,9 @@ class PlanningProblem:
         radii = np.concatenate([self.r_safe, np.full((n, r), self.r_rr)], axis=1)
         object.__setattr__(self, "_discs", discs)
         object.__setattr__(self, "_radii", radii)
+        eye = np.broadcast_to(np.eye(2), (n, r, 2, 2))
+        metric = np.ascontiguousarray(np.concatenate([self.obstacle_metric, eye], axis=1))
+        object.__setattr__(self, "_metric", metric)
         object.__setattr__(self, "_is_robot", np.arange(m + r) >= m)
         object.__setattr__(self, "_mid", 0.5 * (self.lower + self.upper))
         object.__setattr__(self, "_half", 0.5 * (self.upper - self.lower))
@@ -136,6 +153,7 @@ class PlanningProblem:
             "others": ("(R, N, 2)", (r, n, 2)),
             "lower": ("(2,)", (2,)),
             "upper": ("(2,)", (2,)),
+            "obstacle_metric": ("(N, M, 2, 2)", (n, m, 2, 2)),
         }
         for name, (symbols, shape) in expected.items():
             value = getattr(self, name)
@@ -154,6 +172,12 @@ class PlanningProblem:
             raise ValueError(f"r_safe must be >= 0, got {self.r_safe.tolist()}")
         if (self.lower > self.upper).any():
             raise ValueError(f"lower must not exceed upper, got {self.lower} and {self.upper}")
+        g = self.obstacle_metric
+        det = g[..., 0, 0] * g[..., 1, 1] - g[..., 0, 1] * g[..., 1, 0]
+        if not (
+            np.allclose(g, np.swapaxes(g, -1, -2)) and (g[..., 0, 0] > 0).all() and (det > 0).all()
+        ):
+            raise ValueError("obstacle_metric must hold symmetric positive definite 2x2 matrices")
 
 
 _ARRAYS = tuple(f.name for f in fields(PlanningProblem) if f.name not in ("dt", "r_rr"))
@@ -188,7 +212,7 @@ def cost_and_gradient(
     disc_weights = np.where(problem._is_robot, w.robot, w.obstacle)
     value, grad = _cost_kernel(
         u, problem.position, problem.goal, problem.last_command, problem.dt,
-        problem._discs, problem._radii, disc_weights, problem._mid, problem._half,
+        problem._discs, problem._radii, problem._metric, disc_weights, problem._mid, problem._half,
         w.goal, w.terminal, w.effort, w.smooth, w.wall,
     )  # fmt: skip
     return value, grad.ravel()
@@ -196,12 +220,14 @@ def cost_and_gradient(
 
 @njit(cache=True, fastmath=False)
 def _cost_kernel(
-    u, p0, goal, last, dt, discs, radii, disc_w, mid, half, w_goal, w_term, w_eff, w_smooth, w_wall
-):
+    u, p0, goal, last, dt, discs, radii, metric, disc_w, mid, half,
+    w_goal, w_term, w_eff, w_smooth, w_wall,
+):  # fmt: skip
     """J and dJ/du for the single-integrator rollout; see the module docstring.
 
     Per step i: goal w_goal·||p_i − g||² (+ w_term on p_N), each disc k
-    w_k·max(0, R_ik − d_ik)², walls w_wall·Σ_axis max(0, |p_i − mid| − half)²; per
+    w_k·max(0, R_ik − d_ik)² with d_ik = sqrt(eᵀ G_ik e), e = p_i − c_ik (G = I for a
+    round disc; ∂d/∂p = G e / d), walls w_wall·Σ_axis max(0, |p_i − mid| − half)²; per
     command: w_eff·||u_k||² + w_smooth·||u_k − u_{k−1}||². Then dJ/du_k = Δt·Σ_{i>k}
     dJ/dp_i plus the direct terms.
     """
@@ -219,13 +245,15 @@ def _cost_kernel(
         gx, gy = 2.0 * wg * ex, 2.0 * wg * ey
         for k in range(k_discs):
             dx, dy = px - discs[i, k, 0], py - discs[i, k, 1]
-            d = np.sqrt(dx * dx + dy * dy)
+            mx = metric[i, k, 0, 0] * dx + metric[i, k, 0, 1] * dy  # G e
+            my = metric[i, k, 1, 0] * dx + metric[i, k, 1, 1] * dy
+            d = np.sqrt(max(dx * mx + dy * my, 0.0))
             h = radii[i, k] - d
             if h > 0.0:
                 value += disc_w[k] * h * h
                 scale = -2.0 * disc_w[k] * h / max(d, _TINY)
-                gx += scale * dx
-                gy += scale * dy
+                gx += scale * mx
+                gy += scale * my
         for axis in range(2):
             offset = (px if axis == 0 else py) - mid[axis]
             out = abs(offset) - half[axis]

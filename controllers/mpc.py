@@ -24,13 +24,13 @@ from threadpoolctl import ThreadpoolController
 
 from controllers.belief import BeliefConfig, ObstacleBelief
 from controllers.cost import CostWeights, PlanningProblem, cost_and_gradient, rollout
-from controllers.risk import B_OBS, kappa, r_rr, r_safe
+from controllers.risk import B_OBS, ellipse_inflation, kappa, r_rr, r_safe
 from riskenv import Circle, Polyline
 from riskenv.checks import is_integer, is_number
 from riskenv.policy import configure
 from riskenv.render import PALETTE
 
-INFLATIONS = ("risk", "mean")
+INFLATIONS = ("risk", "ellipse", "mean")
 
 _BLAS = ThreadpoolController()
 """L-BFGS-B's small dense products run many times slower on multi-threaded OpenBLAS
@@ -45,8 +45,11 @@ class MPCConfig:
         alpha: risk coefficient α ∈ (0, 1) of κ(α) (paper §3.4).
         horizon: N, planning steps of Δt (1.6 s at the paper's Δt).
         max_iterations: L-BFGS-B iteration cap per solve (paper §3.5).
-        inflation: ``"risk"`` adds κ(α)·σ_max to R_safe; ``"mean"`` plans against the
-            belief means with R_safe = R_robot + R_obs + b_obs (the deterministic MPC).
+        inflation: ``"risk"`` adds κ(α)·σ_max to R_safe (the paper); ``"ellipse"`` keeps
+            the robot outside the α-confidence ellipse of the full covariance grown by
+            the radii (:func:`controllers.risk.ellipse_inflation`); ``"mean"`` plans
+            against the belief means with R_safe = R_robot + R_obs + b_obs (the
+            deterministic MPC).
         wall_margin: extra clearance (m) the cost keeps between a robot and the walls.
         weights: cost weights; belief: the Kalman filters' noise choices.
     """
@@ -89,6 +92,16 @@ def _warm_up() -> None:
     cost_and_gradient(np.zeros(2 * n), problem)
 
 
+def _inflation(kind: str, alpha: float, radii: dict[str, float]) -> Any:
+    """covs (N, M, 2, 2) → (R_safe (N, M), metric (N, M, 2, 2) or ``None``) of ``kind``."""
+    if kind == "risk":  # R_safe = R_robot + R_obs + b_obs + κ(α)·σ_max (paper §3.4)
+        return lambda covs: (r_safe(covs, alpha, **radii), None)
+    if kind == "ellipse":
+        return functools.partial(ellipse_inflation, alpha=alpha, **radii)
+    base = radii["robot_radius"] + radii["obstacle_radius"] + B_OBS  # "mean": no κ(α)·σ term
+    return lambda covs: (np.full(covs.shape[:-2], base), None)
+
+
 def _outcome(result: Any, ok: bool) -> str:
     """How one solve ended: ``"failed"`` (an error or a non-finite result), else
     scipy's status: ``"converged"``, ``"iteration cap"`` (the paper's real-time budget,
@@ -127,11 +140,7 @@ class RiskBoundedMPC:
         self._layout = env.observation_layout
         self._dt = sc.dt  # one source of truth: plans step at the control interval Δt
         radii = {"robot_radius": sc.robot_radius, "obstacle_radius": sc.obstacle_radius}
-        if cfg.inflation == "risk":  # R_safe = R_robot + R_obs + b_obs + κ(α)·σ_max
-            self._r_safe = functools.partial(r_safe, alpha=cfg.alpha, **radii)
-        else:  # "mean": the same radius without the κ(α)·σ_max term
-            base = sc.robot_radius + sc.obstacle_radius + B_OBS
-            self._r_safe = lambda covs: np.full(covs.shape[:-2], base)
+        self._inflate = _inflation(cfg.inflation, cfg.alpha, radii)
         self._r_rr = r_rr(sc.robot_radius)
         inset = sc.robot_radius + cfg.wall_margin
         self._lower = np.full(2, inset)
@@ -187,9 +196,9 @@ class RiskBoundedMPC:
         n_steps = self.config.horizon
         if belief.n_obstacles:
             means, covs = belief.predict(n_steps)
-            r_safe = self._r_safe(covs)
+            r_safe, metric = self._inflate(covs)
         else:
-            means, r_safe = np.empty((n_steps, 0, 2)), np.empty((n_steps, 0))
+            means, r_safe, metric = np.empty((n_steps, 0, 2)), np.empty((n_steps, 0)), None
         return PlanningProblem(
             position=np.array(seen.position),
             goal=np.array(seen.goal),
@@ -201,6 +210,7 @@ class RiskBoundedMPC:
             r_rr=self._r_rr,
             lower=self._lower,
             upper=self._upper,
+            obstacle_metric=metric,
         )
 
     def _others(self, i: int, seen: Any, planned: set[int]) -> np.ndarray:

@@ -63,3 +63,33 @@ def r_safe(
 def r_rr(robot_radius: float, buffer: float = B_RR) -> float:
     """R_rr = 2·R_robot + b_rr, the robot–robot separation in m (paper §3.4)."""
     return 2.0 * robot_radius + buffer
+
+
+def ellipse_inflation(
+    cov: ArrayLike,
+    alpha: float,
+    *,
+    robot_radius: float,
+    obstacle_radius: float,
+    buffer: float = B_OBS,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The α-confidence ellipse of Σ grown by the radii, as (R, G) of ``d = sqrt(eᵀGe) < R``.
+
+    Beyond the paper (its stated limitation: σ_max treats every direction as the worst
+    one). Σ = U diag(λ₁, λ₂) Uᵀ; the ellipse {e : eᵀΣ⁻¹e ≤ κ(α)²} has semi-axes κ√λᵢ,
+    grown by r = R_robot + R_obs + b_obs to aᵢ = κ√λᵢ + r (equal to the disc-grown set
+    along the principal axes, slightly inside it between them: by up to r(1 − 1/√2)
+    for a very thin ellipse). Returned so
+    that the MPC cost measures it in metres: R = √(a₁a₂) and G = R² U diag(a₁⁻², a₂⁻²) Uᵀ,
+    so ``d < R`` iff e lies inside the grown ellipse, and G = I, R = R_safe when Σ is
+    isotropic. Shapes: ``cov`` (..., 2, 2) → R (...), G (..., 2, 2).
+    """
+    cov = np.asarray(cov, dtype=float)
+    if cov.shape[-2:] != (2, 2):
+        raise ValueError(f"cov must have shape (..., 2, 2), got {cov.shape}")
+    k = kappa(alpha)
+    lam, vec = np.linalg.eigh(0.5 * (cov + np.swapaxes(cov, -1, -2)))
+    axes = k * np.sqrt(np.maximum(lam, 0.0)) + (robot_radius + obstacle_radius + buffer)
+    radius = np.sqrt(axes[..., 0] * axes[..., 1])
+    scaled = vec * (radius[..., None] / axes)[..., None, :]  # U diag(R / aᵢ)
+    return radius, scaled @ np.swapaxes(scaled, -1, -2)
