@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -168,13 +169,14 @@ class ORCAPolicy:
         self._solve_times: list[float] = []
         self._fallbacks = 0
         self._drawn: tuple[Circle, ...] = ()
+        self._live: list[str] = []
 
     def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """One control cycle for the robots in ``observations``: their ORCA velocities."""
         if self._scenario is None:
             raise RuntimeError("call reset(env) before act()")
         start = time.perf_counter()
-        agents = list(observations)
+        agents = self._live = list(observations)
         if not agents:
             return {}
         rows = np.array([self._index[a] for a in agents])
@@ -272,6 +274,15 @@ class ORCAPolicy:
             "lp3_fallbacks": self._fallbacks,
             "solver_failures": 0,
         }
+
+    def obstacle_predictions(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Each robot of the last :meth:`act`: its belief propagated over the obstacles'
+        time horizon τ, ⌈τ/Δt⌉ steps (:func:`riskenv.policy.obstacle_predictions`);
+        ORCA's velocity obstacles assume that constant-velocity motion over τ."""
+        if self._scenario is None or not self._scenario.n_obstacles:
+            return {}
+        steps = max(1, math.ceil(self.config.time_horizon_obstacles / self._scenario.dt - 1e-9))
+        return {a: self._beliefs[self._index[a]].predict(steps) for a in self._live}
 
     def overlays(self) -> tuple[Circle, ...]:
         """The first live robot's obstacle discs (belief mean, combined radius) last cycle."""

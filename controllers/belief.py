@@ -8,52 +8,93 @@ MPC horizon: μ_{k+i} = F^i μ_k, Σ_{k+i} = F Σ_{k+i-1} Fᵀ + Q.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
 from numpy.typing import ArrayLike
+from scipy.stats import chi2
 
+from controllers.motion import constant_velocity_model, reflected_step
 from riskenv import Scenario
 from riskenv.checks import is_integer, is_number
+
+MODELS = ("reflect", "cv")
+"""Belief models: ``"reflect"`` knows the walls and the speed cap (:mod:`controllers.motion`);
+``"cv"`` is the paper's plain constant-velocity filter (§3.3)."""
 
 
 @dataclass(frozen=True)
 class BeliefConfig:
-    """Process-noise and prior choices of the belief (the paper is silent on them).
+    """The belief's motion model, process noise and prior (the paper is silent on them).
 
     Attributes:
-        position_noise: q_pos, std of the position process noise in m per step. Covers
-            what the constant-velocity model omits: wall bounces and contacts.
+        model: ``"reflect"`` (default): constant velocity reflected at the known walls
+            the way obstacles bounce, capped at the known speed limit, and widened after
+            an improbable innovation (a manoeuvre: a push, a contact); ``"cv"``: the
+            paper's constant-velocity Kalman filter, exactly as in §3.3.
+        position_noise: q_pos, std of the extra position process noise in m per step;
+            ``None``: 0.02 for ``"cv"`` (it covers what that model omits: bounces and
+            contacts), 0 for ``"reflect"``, whose process noise is the obstacles' own
+            velocity noise carried into the position (Q = q_vel²·[Δt², Δt; Δt, 1] per axis).
         velocity_noise: q_vel, std of the velocity process noise in m/s per step;
             ``None`` takes the scenario's ``obstacle_velocity_noise`` (the true model).
         initial_speed_std: prior std of each velocity component at the first
-            measurement in m/s; ``None`` takes the scenario's ``obstacle_max_speed``.
+            measurement in m/s; ``None``: for ``"cv"`` the scenario's
+            ``obstacle_max_speed`` (the paper's filter as it was); for ``"reflect"`` the
+            root mean square of the scenario's initial speed range, so that a start
+            disc is as large as the obstacles' speeds warrant and no larger.
+        manoeuvre_noise: for ``"reflect"``, the velocity std (m/s) added to a step whose
+            innovation is improbable (a manoeuvre the model does not know).
+        innovation_gate: for ``"reflect"``, a step is a manoeuvre when its normalised
+            innovation yᵀS⁻¹y exceeds the χ²₂ quantile 1 − ``innovation_gate``.
     """
 
-    position_noise: float = 0.02
+    model: str = "reflect"
+    position_noise: float | None = None
     velocity_noise: float | None = None
     initial_speed_std: float | None = None
+    manoeuvre_noise: float = 0.3
+    innovation_gate: float = 0.001
 
     def __post_init__(self) -> None:
+        if self.model not in MODELS:
+            raise ValueError(f"BeliefConfig model must be one of {MODELS}, got {self.model!r}")
         for f in fields(self):
             value = getattr(self, f.name)
-            if value is None and f.name != "position_noise":
+            if f.name == "model" or value is None:
                 continue
             if not _non_negative(value):
                 raise ValueError(f"BeliefConfig {f.name} must be a number >= 0, got {value!r}")
+        if not self.innovation_gate < 1:
+            raise ValueError(
+                f"BeliefConfig innovation_gate must lie in [0, 1), got {self.innovation_gate!r}"
+            )
+
+
+@dataclass(frozen=True)
+class KnownWorld:
+    """What the ``"reflect"`` belief knows of the world from the scenario (prior
+    knowledge, not ground truth): the walls, the obstacles' radius and speed cap."""
+
+    workspace: tuple[float, float]
+    radius: float
+    max_speed: float
 
 
 def _non_negative(value: object) -> bool:
     return is_number(value) and value >= 0
 
 
-def constant_velocity_model(dt: float, q_pos: float, q_vel: float) -> tuple[np.ndarray, ...]:
-    """(F, Q) of the constant-velocity model over one step Δt (paper §3.3)."""
-    F = np.eye(4)
-    F[0, 2] = F[1, 3] = dt
-    Q = np.diag([q_pos**2, q_pos**2, q_vel**2, q_vel**2])
-    return F, Q
+def white_noise_model(dt: float, q_vel: float) -> np.ndarray:
+    """Q of a velocity increment w ~ N(0, q_vel²I) applied before the move (the
+    obstacles' own motion, :mod:`riskenv.obstacles`): p += Δt·w, v += w."""
+    per_axis = q_vel**2 * np.array([[dt * dt, dt], [dt, 1.0]])
+    Q = np.zeros((4, 4))
+    for a in range(2):
+        Q[np.ix_([a, a + 2], [a, a + 2])] = per_axis
+    return Q
 
 
 class ObstacleBelief:
@@ -61,14 +102,20 @@ class ObstacleBelief:
 
     The first :meth:`update` initialises each filter from its measurement z:
     x = [z, 0, 0], P = diag(σ_meas², σ_meas², s², s²) with s = ``initial_speed_std``
-    (the obstacle is assumed still, with a speed uncertainty as large as it can move).
-    Later updates run predict() then update(z). Build it with :meth:`from_scenario`.
+    (the obstacle is assumed still, with a speed uncertainty as large as its speed).
+    Later updates run a time update, then filterpy's ``update(z)``. Without ``world``
+    the time update is the paper's ``predict()`` with (F, Q); with it, the step of
+    :func:`controllers.motion.reflected_step` (walls, speed cap), and a step whose
+    normalised innovation exceeds ``nis_limit`` is redone with the velocity noise
+    raised by ``manoeuvre_noise``. Build it with :meth:`from_scenario`.
 
     Args:
         n_obstacles: M >= 0.
         dt: step Δt in s. sigma_meas: measurement noise σ_meas in m per axis.
         position_noise, velocity_noise: q_pos (m) and q_vel (m/s) per step.
         initial_speed_std: s in m/s.
+        world: the walls and speed cap the belief knows, or ``None`` (the paper's model).
+        manoeuvre_noise: m/s; nis_limit: yᵀS⁻¹y above which a step is a manoeuvre.
     """
 
     def __init__(
@@ -80,6 +127,9 @@ class ObstacleBelief:
         position_noise: float,
         velocity_noise: float,
         initial_speed_std: float,
+        world: KnownWorld | None = None,
+        manoeuvre_noise: float = 0.0,
+        nis_limit: float = math.inf,
     ) -> None:
         if not (is_integer(n_obstacles) and n_obstacles >= 0):
             raise ValueError(f"n_obstacles must be an integer >= 0, got {n_obstacles!r}")
@@ -90,6 +140,7 @@ class ObstacleBelief:
             "position_noise": position_noise,
             "velocity_noise": velocity_noise,
             "initial_speed_std": initial_speed_std,
+            "manoeuvre_noise": manoeuvre_noise,
         }
         for key, value in named.items():
             if not _non_negative(value):
@@ -97,27 +148,50 @@ class ObstacleBelief:
         self.n_obstacles = int(n_obstacles)
         self.dt, self.sigma_meas = float(dt), float(sigma_meas)
         self.initial_speed_std = float(initial_speed_std)
+        self.world = world
+        self.position_noise, self.velocity_noise = float(position_noise), float(velocity_noise)
+        self.manoeuvre_noise, self.nis_limit = float(manoeuvre_noise), float(nis_limit)
         self.F, self.Q = constant_velocity_model(self.dt, position_noise, velocity_noise)
+        if world is not None:
+            self.Q = white_noise_model(self.dt, velocity_noise) + np.diag(
+                [position_noise**2] * 2 + [0.0] * 2
+            )
+            self._walls = np.asarray(world.workspace, dtype=float)
         self.H = np.hstack([np.eye(2), np.zeros((2, 2))])
         self.R = self.sigma_meas**2 * np.eye(2)
         self._filters: list[KalmanFilter] = []
         self._initialised = False
+        self.manoeuvres = 0  # steps redone with the manoeuvre noise, since construction
 
     @classmethod
     def from_scenario(
         cls, scenario: Scenario, config: BeliefConfig | None = None
     ) -> ObstacleBelief:
-        """The belief for ``scenario``'s obstacles: Δt, σ_meas, M and defaults from it."""
+        """The belief for ``scenario``'s obstacles: Δt, σ_meas, M, and for ``"reflect"``
+        the walls, radius and speed cap, from it; defaults as :class:`BeliefConfig` says."""
         config = config if config is not None else BeliefConfig()
+        cv = config.model == "cv"
+        q_pos = config.position_noise
         q_vel = config.velocity_noise
         s = config.initial_speed_std
+        if s is None:
+            lo, hi = scenario.obstacle_speed
+            s = scenario.obstacle_max_speed if cv else math.sqrt((lo * lo + lo * hi + hi * hi) / 3)
+        world = None if cv else KnownWorld(
+            scenario.workspace, scenario.obstacle_radius, scenario.obstacle_max_speed
+        )  # fmt: skip
         return cls(
             scenario.n_obstacles,
             dt=scenario.dt,
             sigma_meas=scenario.sigma_meas,
-            position_noise=config.position_noise,
+            position_noise=(0.02 if cv else 0.0) if q_pos is None else q_pos,
             velocity_noise=scenario.obstacle_velocity_noise if q_vel is None else q_vel,
-            initial_speed_std=scenario.obstacle_max_speed if s is None else s,
+            initial_speed_std=s,
+            world=world,
+            manoeuvre_noise=0.0 if cv else config.manoeuvre_noise,
+            nis_limit=math.inf
+            if cv or not config.innovation_gate
+            else float(chi2.isf(config.innovation_gate, 2)),
         )
 
     @property
@@ -137,9 +211,30 @@ class ObstacleBelief:
             self._filters = [self._new_filter(zj) for zj in z]
             self._initialised = True
             return
-        for kf, zj in zip(self._filters, z, strict=True):
-            kf.predict()
+        if self.world is None:
+            for kf, zj in zip(self._filters, z, strict=True):
+                kf.predict()
+                kf.update(zj.reshape(2, 1))
+            return
+        x, P = self.state, self.state_covariance
+        prior = self._step(x, P, self.velocity_noise)
+        for j, (kf, zj) in enumerate(zip(self._filters, z, strict=True)):
+            kf.x, kf.P = prior[0][j].reshape(4, 1), prior[1][j].copy()
             kf.update(zj.reshape(2, 1))
+            if kf.mahalanobis**2 > self.nis_limit:  # a manoeuvre: redo it, widened
+                self.manoeuvres += 1
+                q = math.hypot(self.velocity_noise, self.manoeuvre_noise)
+                xm, Pm = self._step(x[j : j + 1], P[j : j + 1], q)
+                kf.x, kf.P = xm[0].reshape(4, 1), Pm[0]
+                kf.update(zj.reshape(2, 1))
+
+    def _step(self, x: np.ndarray, P: np.ndarray, q_vel: float) -> tuple[np.ndarray, np.ndarray]:
+        """The reflecting time update of (M, 4) means and (M, 4, 4) covariances."""
+        w = self.world
+        return reflected_step(
+            x, P, dt=self.dt, q_vel=q_vel, q_pos=self.position_noise, workspace=self._walls,
+            radius=w.radius, max_speed=w.max_speed,
+        )  # fmt: skip
 
     def _checked(self, measurements: ArrayLike) -> np.ndarray:
         z = np.asarray(measurements, dtype=float)
@@ -196,7 +291,8 @@ class ObstacleBelief:
         """Open-loop prediction over the horizon N without touching the filters (paper §3.3).
 
         Returns position means (N, M, 2) and position covariances (N, M, 2, 2) for
-        i = 1 … N: μ_{k+i} = F^i μ_k, Σ_{k+i} = F Σ_{k+i-1} Fᵀ + Q.
+        i = 1 … N: without ``world`` μ_{k+i} = F^i μ_k, Σ_{k+i} = F Σ_{k+i-1} Fᵀ + Q;
+        with it, N reflecting steps (:func:`controllers.motion.reflected_step`).
         """
         if not (is_integer(horizon) and horizon >= 1):
             raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
@@ -204,7 +300,10 @@ class ObstacleBelief:
         means = np.empty((horizon, self.n_obstacles, 2))
         covs = np.empty((horizon, self.n_obstacles, 2, 2))
         for i in range(horizon):
-            x = x @ self.F.T
-            P = self.F @ P @ self.F.T + self.Q
+            if self.world is None:
+                x = x @ self.F.T
+                P = self.F @ P @ self.F.T + self.Q
+            else:
+                x, P = self._step(x, P, self.velocity_noise)
             means[i], covs[i] = x[:, :2], P[:, :2, :2]
         return means, covs

@@ -156,6 +156,7 @@ class RiskBoundedMPC:
         self._outcomes: list[str] = []
         self._failures = 0
         self._drawn: tuple = ()
+        self._predictions: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """One control cycle: sequential planning in index order; first commands out."""
@@ -172,6 +173,7 @@ class RiskBoundedMPC:
                 self._paths[k] = None  # finished (parked): predicted from its observed state
         planned: set[int] = set()
         actions = {}
+        self._predictions = {}
         for agent in order:
             i = int(agent.rsplit("_", 1)[1])
             seen = self._layout.decode(np.asarray(observations[agent], dtype=float))
@@ -196,6 +198,7 @@ class RiskBoundedMPC:
         n_steps = self.config.horizon
         if belief.n_obstacles:
             means, covs = belief.predict(n_steps)
+            self._predictions[f"robot_{i}"] = (means, covs)
             r_safe, metric = self._inflate(covs)
         else:
             means, r_safe, metric = np.empty((n_steps, 0, 2)), np.empty((n_steps, 0)), None
@@ -274,6 +277,12 @@ class RiskBoundedMPC:
             "solve_outcomes": list(self._outcomes),
             "solver_failures": self._failures,
         }
+
+    def obstacle_predictions(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """What each robot of the last :meth:`act` predicted of the obstacles: means
+        (N, M, 2) and covariances (N, M, 2, 2) for t + kΔt, k = 1 … N (the protocol of
+        :func:`riskenv.policy.obstacle_predictions`); empty without obstacles."""
+        return dict(self._predictions)
 
     def overlays(self) -> tuple:
         """The inflated R_safe discs of the first planning robot (paper Fig. 2) and every

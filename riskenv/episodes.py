@@ -29,7 +29,7 @@ from riskenv import registry
 from riskenv.checks import is_integer, is_number
 from riskenv.env import RiskNavEnv
 from riskenv.overlays import Shape
-from riskenv.policy import overlays, statistics
+from riskenv.policy import Predictions, obstacle_predictions, overlays, statistics
 from riskenv.scenario import Scenario
 
 NUMERIC_COLUMNS: tuple[str, ...] = (
@@ -92,6 +92,8 @@ class EpisodeTask:
         pairs (e.g. ``(("horizon", 8),)`` from a sweep file).
     label: the row's name for the policy, recorded as the record's ``policy``; ``""``
         means ``policy`` itself (a sweep names ``mpc`` with options ``mpc[horizon=8]``).
+    predictions: also collect the policy's obstacle predictions after every ``act``
+        (:func:`riskenv.policy.obstacle_predictions`, for :mod:`riskenv.calibrate`).
     """
 
     policy: str
@@ -101,6 +103,7 @@ class EpisodeTask:
     render_mode: str | None = None
     options: tuple[tuple[str, Any], ...] = ()
     label: str = ""
+    predictions: bool = False
 
     @property
     def name(self) -> str:
@@ -165,11 +168,14 @@ class EpisodeOutcome:
         the episode raised before the environment was reset.
     start_overlays: what :func:`riskenv.policy.overlays` returned after the first
         ``act`` (the inflated safety discs of paper Fig. 2).
+    predictions: with ``task.predictions``, per ``act`` the control step t it acted at
+        and the policy's :data:`~riskenv.policy.Predictions`; else empty.
     """
 
     record: EpisodeRecord
     trajectory: dict[str, np.ndarray] | None = None
     start_overlays: tuple[Shape, ...] = field(default_factory=tuple)
+    predictions: tuple[tuple[int, Predictions], ...] = ()
 
 
 def run_episode(
@@ -181,12 +187,14 @@ def run_episode(
     """
     env: RiskNavEnv | None = None
     start: tuple[Shape, ...] = ()
+    predicted: list[tuple[int, Predictions]] = []
     try:
         env = RiskNavEnv(task.scenario, render_mode=task.render_mode)
         alpha = {} if task.alpha is None else {"alpha": task.alpha}
         policy = registry.make(task.policy, **dict(task.options), **alpha)
-        start = _closed_loop(env, policy, task, on_frame)
-        return EpisodeOutcome(_record(task, env, policy), env.recorder.trajectory(), start)
+        start = _closed_loop(env, policy, task, on_frame, predicted)
+        record = _record(task, env, policy)
+        return EpisodeOutcome(record, env.recorder.trajectory(), start, tuple(predicted))
     except (Exception, SystemExit) as err:  # a policy calling sys.exit fails its episode only
         trajectory = _partial_trajectory(env)
         return EpisodeOutcome(_failed(task, err), trajectory, start)
@@ -200,8 +208,10 @@ def _closed_loop(
     policy: Any,
     task: EpisodeTask,
     on_frame: Callable[[np.ndarray], None] | None,
+    predicted: list[tuple[int, Predictions]],
 ) -> tuple[Shape, ...]:
-    """reset, then act and step until no agent is left; returns the first overlays."""
+    """reset, then act and step until no agent is left; returns the first overlays.
+    With ``task.predictions``, appends (step, predictions) of every act to ``predicted``."""
     obs, _ = env.reset(seed=task.seed)
     policy.reset(env, task.seed)
     frames = task.render_mode == "rgb_array" and on_frame is not None
@@ -212,6 +222,8 @@ def _closed_loop(
         # The env returns observations for the agents that just finished too (PettingZoo);
         # a policy acts for the live ones only.
         actions = policy.act({a: obs[a] for a in env.agents})
+        if task.predictions:
+            predicted.append((env.simulation.steps, obstacle_predictions(policy, task.name)))
         if start is None:
             start = tuple(overlays(policy))
         if task.render_mode is not None:

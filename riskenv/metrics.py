@@ -82,6 +82,7 @@ class EpisodeRecorder:
         n = len(robot_positions)
         self.goals = np.array(goals, dtype=float)
         self._robots, self._obstacles, self.events = [], [], []
+        self._manoeuvres = [np.zeros(len(obstacle_positions), dtype=np.uint8)]
         self._arrival = np.full(n, math.nan)
         self._min_rr = self._min_ro = math.inf
         self._observe(robot_positions, obstacle_positions)
@@ -92,9 +93,14 @@ class EpisodeRecorder:
         obstacle_positions: np.ndarray,
         arrived: np.ndarray,
         events: Iterable[CollisionEvent] = (),
+        manoeuvres: np.ndarray | None = None,
     ) -> None:
-        """Add one control step: positions after it, robots that arrived in it, contacts."""
+        """Add one control step: positions after it, robots that arrived in it, contacts,
+        and the obstacles' manoeuvres in it ((m,) bit flags of :mod:`riskenv.obstacles`)."""
         self._observe(robot_positions, obstacle_positions)
+        m = len(obstacle_positions)
+        flags = np.zeros(m, dtype=np.uint8) if manoeuvres is None else manoeuvres
+        self._manoeuvres.append(np.asarray(flags, dtype=np.uint8).reshape(m))
         new = np.asarray(arrived, dtype=bool) & np.isnan(self._arrival)
         self._arrival[new] = round(self.steps * self.dt, 9)  # 6.8, not 6.800000000000001
         self.events.extend(events)
@@ -134,7 +140,10 @@ class EpisodeRecorder:
 
     def trajectory(self) -> dict[str, np.ndarray]:
         """Arrays for saving and plotting: time (T+1,), robots (T+1, n, 2),
-        obstacles (T+1, m, 2), goals (n, 2), arrival_time (n,)."""
+        obstacles (T+1, m, 2), goals (n, 2), arrival_time (n,), and manoeuvres
+        (T+1, m) uint8: row t holds the bit flags (:data:`riskenv.obstacles.MANOEUVRES`)
+        of what broke obstacle j's constant velocity in the step that ended at time[t]
+        (row 0 is zero). Ground truth, for evaluation only."""
         robots = np.stack(self._robots)
         return {
             "time": np.round(np.arange(len(robots)) * self.dt, 9),
@@ -142,4 +151,5 @@ class EpisodeRecorder:
             "obstacles": np.stack(self._obstacles),
             "goals": self.goals.copy(),
             "arrival_time": self._arrival.copy(),
+            "manoeuvres": np.stack(self._manoeuvres),
         }

@@ -6,10 +6,41 @@ the metrics recorder see it. Pure function, so the model is easy to test by hand
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
+REFLECTION, SPEED_CLAMP, ROBOT_CONTACT, OBSTACLE_CONTACT = 1, 2, 4, 8
+"""Manoeuvres: the events that break an obstacle's constant velocity, as bit flags.
 
-def next_velocities(
+A wall reflection and a speed clamp are decided by :func:`obstacle_motion`; a contact
+with a robot or another obstacle by the physics (:class:`riskenv.world.World`). The
+ground-truth record holds them per obstacle and step (:mod:`riskenv.metrics`); no
+observation does."""
+
+MANOEUVRES: dict[int, str] = {
+    REFLECTION: "wall reflection",
+    SPEED_CLAMP: "speed clamp",
+    ROBOT_CONTACT: "contact with a robot",
+    OBSTACLE_CONTACT: "contact with another obstacle",
+}
+
+
+class ObstacleMotion(NamedTuple):
+    """One step of the motion model: the new velocities (m, 2) m/s and, per obstacle,
+    whether the speed was clamped (m,) and which components were reflected (m, 2)."""
+
+    velocities: np.ndarray
+    clamped: np.ndarray
+    reflected: np.ndarray
+
+    @property
+    def manoeuvres(self) -> np.ndarray:
+        """(m,) bit flags of :data:`REFLECTION` and :data:`SPEED_CLAMP`."""
+        return REFLECTION * self.reflected.any(axis=1) + SPEED_CLAMP * self.clamped
+
+
+def obstacle_motion(
     velocities: np.ndarray,
     positions: np.ndarray,
     rng: np.random.Generator,
@@ -19,8 +50,9 @@ def next_velocities(
     radius: float,
     workspace: tuple[float, float],
     dt: float,
-) -> np.ndarray:
-    """The obstacles' velocities for the next Δt, shape (m, 2) m/s.
+) -> ObstacleMotion:
+    """The obstacles' velocities for the next Δt, shape (m, 2) m/s, and what broke
+    their constant velocity.
 
     1. Process noise: ``v += N(0, noise_std² I)`` (a random walk of the velocity: the
        constant-velocity model with white acceleration noise).
@@ -37,4 +69,10 @@ def next_velocities(
     ahead = positions + 2.0 * v * dt
     size = np.asarray(workspace, dtype=float)
     leaving = ((ahead < radius) & (v < 0)) | ((ahead > size - radius) & (v > 0))
-    return np.where(leaving, -v, v)
+    return ObstacleMotion(np.where(leaving, -v, v), too_fast, leaving)
+
+
+def next_velocities(velocities: np.ndarray, positions: np.ndarray, rng: np.random.Generator,
+                    **model: float) -> np.ndarray:  # fmt: skip
+    """The velocities alone of :func:`obstacle_motion` (same keyword arguments)."""
+    return obstacle_motion(velocities, positions, rng, **model).velocities

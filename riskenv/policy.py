@@ -2,8 +2,10 @@
 
 A policy is anything with ``reset(env, seed)`` and ``act(observations) -> actions``,
 duck-typed like stable-baselines3's ``evaluate_policy`` ``predict``. Optional extras
-the harness reads if present: ``statistics()`` (per-run numbers such as solve times)
-and ``overlays()`` (shapes for the renderer, e.g. inflated safety discs).
+the harness reads if present: ``statistics()`` (per-run numbers such as solve times),
+``overlays()`` (shapes for the renderer, e.g. inflated safety discs) and
+``obstacle_predictions()`` (what the policy believes the obstacles will do, read by
+:mod:`riskenv.calibrate`; see :func:`obstacle_predictions`).
 """
 
 from __future__ import annotations
@@ -43,6 +45,40 @@ def overlays(policy: object) -> Sequence[Shape]:
     """Shapes the policy offers for drawing, ``()`` if it offers none."""
     method = getattr(policy, "overlays", None)
     return tuple(method()) if callable(method) else ()
+
+
+Predictions = dict[str, tuple[np.ndarray, np.ndarray]]
+"""Per agent that acted: predicted obstacle position means (N, M, 2) in m and position
+covariances (N, M, 2, 2) in m², for the times t + kΔt, k = 1 … N."""
+
+
+def obstacle_predictions(policy: object, name: str | None = None) -> Predictions:
+    """The obstacle predictions ``policy`` made in its last ``act``.
+
+    The protocol: a method ``obstacle_predictions()`` returning :data:`Predictions`, for
+    every agent of that ``act``, made from the observations at time t (after that
+    step's measurement update) for the times t + kΔt, k = 1 … N (N is the policy's own
+    horizon). ``TypeError`` naming the policy (``name``, else its class) when it has
+    no such method; ``ValueError`` for arrays of the wrong shape.
+    """
+    method = getattr(policy, "obstacle_predictions", None)
+    label = name or type(policy).__name__
+    if not callable(method):
+        raise TypeError(
+            f"policy {label!r} does not expose obstacle predictions: it needs a method "
+            "obstacle_predictions() -> {agent: (means (N, M, 2), covariances (N, M, 2, 2))} "
+            "(riskenv.policy.obstacle_predictions)"
+        )
+    out: Predictions = {}
+    for agent, (means, covs) in dict(method()).items():
+        means, covs = np.asarray(means, dtype=float), np.asarray(covs, dtype=float)
+        if means.ndim != 3 or means.shape[2] != 2 or covs.shape != (*means.shape, 2):
+            raise ValueError(
+                f"policy {label!r} predicted means {means.shape} and covariances "
+                f"{covs.shape} for {agent}; expected (N, M, 2) and (N, M, 2, 2)"
+            )
+        out[agent] = (means, covs)
+    return out
 
 
 def configure(

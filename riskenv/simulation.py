@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from riskenv.metrics import EpisodeRecorder
-from riskenv.obstacles import next_velocities
+from riskenv.obstacles import obstacle_motion
 from riskenv.placement import Layout
 from riskenv.render import Frame
 from riskenv.scenario import Scenario
@@ -74,12 +74,14 @@ class Simulation:
         Commands of robots that have arrived are ignored; a robot that arrives is parked.
         """
         sc, world = self.scenario, self.world
-        self._obstacle_velocities = next_velocities(
+        motion = obstacle_motion(
             self._obstacle_velocities, world.obstacle_positions(), self._motion,
             noise_std=sc.obstacle_velocity_noise, max_speed=sc.obstacle_max_speed,
             radius=sc.obstacle_radius, workspace=sc.workspace, dt=sc.dt,
         )  # fmt: skip
+        self._obstacle_velocities = motion.velocities
         events = world.step(commands, self._obstacle_velocities)
+        manoeuvres = motion.manoeuvres | world.obstacle_contacts()
         positions = world.robot_positions()
         self.velocities = (positions - self.positions) / sc.dt
         self.positions = positions
@@ -91,7 +93,7 @@ class Simulation:
         self.velocities[~self.active] = 0.0  # a parked robot is a still disc from now on
         truth = world.obstacle_positions()
         self.measurements = measure(truth, sc.n_robots, sc.sigma_meas, self._sensing)
-        self.recorder.record(positions, truth, arrived, events)
+        self.recorder.record(positions, truth, arrived, events, manoeuvres)
         return StepResult(arrived, world.touched(), before, self.distance.copy(), events)
 
     def frame(self, overlays: tuple = ()) -> Frame:

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 
+from riskenv.obstacles import OBSTACLE_CONTACT, ROBOT_CONTACT
+
 ROBOT, OBSTACLE, WALL = 1, 2, 3
 _KINDS = {ROBOT: "robot", OBSTACLE: "obstacle", WALL: "wall"}
 
@@ -112,6 +114,7 @@ class World:
         self._touched = np.zeros(self.n_robots, dtype=bool)
         self.parked = np.zeros(self.n_robots, dtype=bool)
         self._events: list[CollisionEvent] = []
+        self._obstacle_contacts = np.zeros(self.n_obstacles, dtype=np.uint8)
         self._substep = 0
         # Pairs in contact: open now (with arbiter counts), during this step, during the
         # last one. A contact is a new collision only if its pair was apart a full step.
@@ -164,6 +167,8 @@ class World:
         self._open_pairs[pair] = self._open_pairs.get(pair, 0) + 1
         new = pair not in self._recent_pairs and pair not in self._step_pairs
         self._step_pairs.add(pair)
+        if new:
+            self._note_obstacle_contact(pair)
         robots = [p for p in pair if p[0] == ROBOT]
         if not robots:
             return
@@ -184,6 +189,15 @@ class World:
             distance = a.body.position.get_distance(b.body.position)
         time = (self.steps + (self._substep + 1) / self.substeps) * self.dt
         self._events.append(CollisionEvent(time, robot[1], _KINDS[other[0]], other[1], distance))
+
+    def _note_obstacle_contact(self, pair: tuple) -> None:
+        """Flag each obstacle of a new contact pair: with a robot (parked or not) or with
+        another obstacle (a manoeuvre, :mod:`riskenv.obstacles`); walls never touch
+        obstacles, which reflect before reaching them."""
+        for (kind, index), (other, _) in (pair, pair[::-1]):
+            if kind == OBSTACLE and other != WALL:
+                flag = OBSTACLE_CONTACT if other == OBSTACLE else ROBOT_CONTACT
+                self._obstacle_contacts[index] |= flag
 
     def _separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
         parties = self._parties(arbiter)
@@ -213,6 +227,13 @@ class World:
         return np.array([b.position for b in self._bodies[self.n_robots :]], dtype=float).reshape(
             -1, 2
         )
+
+    def obstacle_contacts(self) -> np.ndarray:
+        """(m,) bit flags of the contacts each obstacle began during the last step, with
+        a robot (:data:`~riskenv.obstacles.ROBOT_CONTACT`) or another obstacle
+        (:data:`~riskenv.obstacles.OBSTACLE_CONTACT`); a flickering contact counts once,
+        as for robots."""
+        return self._obstacle_contacts.copy()
 
     def touched(self) -> np.ndarray:
         """(n,) bool: robots that touched anything during the last step."""
@@ -246,6 +267,7 @@ class World:
                 continue
             control.velocity = u
         self._events = []
+        self._obstacle_contacts[:] = 0
         self._step_pairs = set(self._open_pairs)
         self._touched = self._contacts[: self.n_robots] > 0
         self._touched &= ~self.parked

@@ -11,19 +11,20 @@ from controllers.belief import BeliefConfig, ObstacleBelief
 from controllers.risk import sigma_max
 
 SCENARIO = riskenv.scenarios.get("paper-3r2o")
+CV = BeliefConfig(model="cv")  # the paper's filter, which these hand computations follow
 Z0 = np.array([[2.0, 3.0], [7.5, 4.0]])
 Z1 = np.array([[2.1, 2.95], [7.3, 4.2]])
 
 
 def two_step_belief() -> ObstacleBelief:
-    belief = ObstacleBelief.from_scenario(SCENARIO)
+    belief = ObstacleBelief.from_scenario(SCENARIO, CV)
     belief.update(Z0)
     belief.update(Z1)
     return belief
 
 
 def test_first_measurement_sets_the_documented_prior():
-    belief = ObstacleBelief.from_scenario(SCENARIO)
+    belief = ObstacleBelief.from_scenario(SCENARIO, CV)
     belief.update(Z0)
     s2, v2 = SCENARIO.sigma_meas**2, SCENARIO.obstacle_max_speed**2
     np.testing.assert_array_equal(belief.mean, Z0)
@@ -61,11 +62,11 @@ def test_one_kalman_step_matches_hand_computed_matrices():
 
 def test_parameters_come_from_the_scenario_and_the_config():
     sc = SCENARIO.replace(dt=0.5, sigma_meas=0.1, obstacle_velocity_noise=0.03)
-    belief = ObstacleBelief.from_scenario(sc)
+    belief = ObstacleBelief.from_scenario(sc, CV)
     assert belief.F[0, 2] == belief.F[1, 3] == 0.5
     np.testing.assert_allclose(np.diag(belief.Q), [0.02**2, 0.02**2, 0.03**2, 0.03**2])
     np.testing.assert_allclose(belief.R, 0.01 * np.eye(2))
-    config = BeliefConfig(position_noise=0.0, velocity_noise=0.1, initial_speed_std=1.0)
+    config = BeliefConfig(model="cv", position_noise=0.0, velocity_noise=0.1, initial_speed_std=1.0)
     tuned = ObstacleBelief.from_scenario(sc, config)
     tuned.update(Z0)
     np.testing.assert_allclose(np.diag(tuned.Q), [0.0, 0.0, 0.01, 0.01])
@@ -81,9 +82,11 @@ def test_config_rejects_negative_values_naming_them(field, value):
         BeliefConfig(**{field: value})
 
 
-def test_config_rejects_non_finite_and_none_position_noise():
-    with pytest.raises(ValueError, match="position_noise"):
-        BeliefConfig(position_noise=None)
+def test_config_rejects_unknown_models_and_non_finite_values():
+    with pytest.raises(ValueError, match=r"model must be one of \('reflect', 'cv'\), got 'ukf'"):
+        BeliefConfig(model="ukf")
+    with pytest.raises(ValueError, match=r"innovation_gate must lie in \[0, 1\), got 1"):
+        BeliefConfig(innovation_gate=1)
     with pytest.raises(ValueError, match="got nan"):
         BeliefConfig(velocity_noise=math.nan)
 
@@ -147,14 +150,14 @@ def test_update_rejects_non_finite_measurements(bad):
     z[1, 0] = bad
     with pytest.raises(ValueError, match=re.escape(f"finite, got [{bad}, 4.2] for obstacle 1")):
         belief.update(z)
-    fresh = ObstacleBelief.from_scenario(SCENARIO)
+    fresh = ObstacleBelief.from_scenario(SCENARIO, CV)
     with pytest.raises(ValueError, match="finite"):
         fresh.update(z)
     assert not fresh.initialised
 
 
 def test_no_measurement_yet_and_reset():
-    belief = ObstacleBelief.from_scenario(SCENARIO)
+    belief = ObstacleBelief.from_scenario(SCENARIO, CV)
     with pytest.raises(RuntimeError, match="call update"):
         _ = belief.mean
     belief = two_step_belief()
@@ -168,7 +171,7 @@ def test_no_measurement_yet_and_reset():
 
 
 def test_no_obstacles():
-    belief = ObstacleBelief.from_scenario(SCENARIO.replace(n_obstacles=0))
+    belief = ObstacleBelief.from_scenario(SCENARIO.replace(n_obstacles=0), CV)
     belief.update(np.empty((0, 2)))
     belief.update(np.empty((0, 2)))
     assert belief.mean.shape == belief.velocity.shape == (0, 2)
@@ -184,7 +187,7 @@ def errors_of_a_still_robot(seed: int, steps: int = 30, last: int = 10):
     """Belief and raw errors (steps, M, 2) of robot_0 over the last ``last`` steps."""
     env = riskenv.parallel_env("paper-3r2o")
     obs, _ = env.reset(seed=seed)
-    belief = ObstacleBelief.from_scenario(env.scenario)
+    belief = ObstacleBelief.from_scenario(env.scenario, CV)
     belief_err, raw_err = [], []
     for k in range(steps + 1):
         if k:

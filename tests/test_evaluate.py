@@ -368,7 +368,10 @@ def test_cli_out_writes_results_episodes_and_trajectories(tmp_path, capsys):
         "test_evaluate-Tagged_a0.9_paper-3r2o_s7.npz", "test_evaluate-Tagged_a0.9_paper-3r2o_s8.npz",
     ]  # fmt: skip
     with np.load(tmp_path / "trajectories" / files[2]) as npz:
-        assert set(npz.files) == {"time", "robots", "obstacles", "goals", "arrival_time", "discs"}
+        assert set(npz.files) == {
+            "time", "robots", "obstacles", "goals", "arrival_time", "manoeuvres", "discs",
+        }  # fmt: skip
+        assert npz["manoeuvres"].shape == (31, 2) and npz["manoeuvres"].dtype == np.uint8
         assert npz["robots"].shape == (31, 3, 2) and npz["obstacles"].shape == (31, 2, 2)
         assert npz["goals"].shape == (3, 2) and npz["time"][-1] == pytest.approx(6.0)
         assert npz["discs"].shape == (3, 3)  # the discs offered at the start: x, y, radius

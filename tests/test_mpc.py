@@ -28,7 +28,10 @@ def run(env, policy, seed):
         ({"alpha": 0.0}, r"alpha must lie in \(0, 1\), got 0.0"),
         ({"horizon": 0}, r"MPC horizon must be an integer >= 1, got 0"),
         ({"max_iterations": -3}, r"MPC max_iterations must be an integer >= 1, got -3"),
-        ({"inflation": "max"}, r"MPC inflation must be one of \('risk', 'mean'\), got 'max'"),
+        (
+            {"inflation": "max"},
+            r"MPC inflation must be one of \('risk', 'ellipse', 'mean'\), got 'max'",
+        ),
         ({"horizon": 2.5}, r"MPC horizon must be an integer >= 1, got 2.5"),
         ({"wall_margin": "0.1"}, r"MPC wall_margin must be a number >= 0, got '0.1'"),
         ({"weights": {"goal": 1.0}}, r"MPC weights must be a CostWeights, got \{'goal': 1.0\}"),

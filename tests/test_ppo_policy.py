@@ -60,6 +60,11 @@ def test_every_stage_of_the_shipped_checkpoint_names_its_training_command():
     assert {p["stage"] for p in curve} == set(stages)  # the curve covers every stage
 
 
+def _restricted(full: dict, keys: dict) -> dict:
+    """``full`` with only the keys of ``keys``, recursively."""
+    return {k: _restricted(full[k], v) if isinstance(v, dict) else full[k] for k, v in keys.items()}
+
+
 def test_the_training_defaults_are_the_shipped_first_stage_but_for_its_seed():
     training = json.loads((SHIPPED / checkpoints.META).read_text())["training"]
     while training.get("init") is not None:
@@ -67,7 +72,8 @@ def test_the_training_defaults_are_the_shipped_first_stage_but_for_its_seed():
     first = training["config"]
     defaults = json.loads(json.dumps(asdict(TrainConfig(seed=first["seed"]))))
     assert set(defaults) - set(first) <= {"init"}  # stage 0 was trained before --init existed
-    assert first == {k: defaults[k] for k in first}
+    # settings added since (the belief's model and manoeuvre noise) are absent from it
+    assert first == _restricted(defaults, first)
     assert defaults["init"] is None
 
 

@@ -54,7 +54,10 @@ class FeatureConfig:
     wall_range: wall clearances beyond this (m) read as this.
     far: the clearance (in units of ``scale``) a missing neighbour reads as.
     horizon: how far ahead (s) the closest approach is looked for.
-    belief: the Kalman belief's process-noise choices.
+    belief: the Kalman belief's model and noise choices; the paper's constant-velocity
+        filter (``model="cv"``), which the shipped checkpoint was trained with. A
+        checkpoint's belief without a ``model`` (written before there were models) is
+        that filter too.
     """
 
     nearest_obstacles: int = 3
@@ -63,7 +66,9 @@ class FeatureConfig:
     wall_range: float = 2.0
     far: float = 2.0
     horizon: float = 3.0
-    belief: BeliefConfig = field(default_factory=BeliefConfig)
+    belief: BeliefConfig = field(
+        default_factory=lambda: BeliefConfig(model="cv", position_noise=0.02)
+    )
 
     def __post_init__(self) -> None:
         for key in ("nearest_obstacles", "nearest_robots"):
@@ -75,7 +80,7 @@ class FeatureConfig:
             if not (is_number(value) and value > 0):
                 raise ValueError(f"{key} must be a number > 0, got {value!r}")
         if isinstance(self.belief, Mapping):  # from a checkpoint's JSON
-            object.__setattr__(self, "belief", BeliefConfig(**self.belief))
+            object.__setattr__(self, "belief", BeliefConfig(**{"model": "cv", **self.belief}))
         if not isinstance(self.belief, BeliefConfig):
             raise ValueError(f"belief must be a BeliefConfig, got {self.belief!r}")
 

@@ -1,0 +1,109 @@
+"""The obstacles' motion model as a robot knows it: constant velocity, reflected at the
+known walls, capped at the known speed limit (beyond the paper's plain §3.3 model).
+
+What a robot knows from the scenario, as prior knowledge and not ground truth: the
+workspace rectangle, the obstacle radius, the speed cap, the velocity process noise and
+the rule of :mod:`riskenv.obstacles`: a velocity component that would carry the disc
+into a wall within two steps is reversed. It never sees an obstacle's true state.
+
+One step of a Gaussian belief N(x, P), x = [x, y, vx, vy], through that rule
+(:func:`reflected_step`): the velocity first takes its noise, v' = v + w; each axis
+reflects with the probability π that the rule fires under the belief; the result is
+the moment-matched mixture of the (up to four) reflected and unreflected components,
+each moved by p' = p + Δt·S v' (S = ±1 per axis). So near a wall the belief widens
+while it is unsure whether the bounce happens this step, and after it the mean moves
+away from the wall, as the obstacle does. Pure, vectorised over obstacles.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import ndtr
+
+_SIGNS = np.array([[1.0, 1.0], [-1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]])
+"""Per mixture component, the sign of (vx, vy) after the step: none, x, y or both reflected."""
+
+
+def constant_velocity_model(dt: float, q_pos: float, q_vel: float) -> tuple[np.ndarray, ...]:
+    """(F, Q) of the paper's constant-velocity model over one step Δt (§3.3), diagonal Q."""
+    F = np.eye(4)
+    F[0, 2] = F[1, 3] = dt
+    Q = np.diag([q_pos**2, q_pos**2, q_vel**2, q_vel**2])
+    return F, Q
+
+
+def reflection_probability(
+    x: np.ndarray,
+    P: np.ndarray,
+    *,
+    dt: float,
+    workspace: np.ndarray,
+    radius: float,
+) -> np.ndarray:
+    """π (M, 2): per obstacle and axis, the probability that the wall rule reverses the
+    velocity component this step, under x (M, 4), P (M, 4, 4) after the velocity noise.
+
+    The rule fires when ℓ = p + 2Δt·v lies beyond [radius, W − radius] and v points out;
+    ℓ and v are taken as independent Gaussians, π = P(ℓ > W − r)·P(v > 0) + P(ℓ < r)·P(v < 0).
+    """
+    p, v = x[:, :2], x[:, 2:]
+    var_p = np.stack([P[:, 0, 0], P[:, 1, 1]], axis=1)
+    var_v = np.stack([P[:, 2, 2], P[:, 3, 3]], axis=1)
+    cov_pv = np.stack([P[:, 0, 2], P[:, 1, 3]], axis=1)
+    ahead = p + 2.0 * dt * v
+    sd_ahead = np.sqrt(np.maximum(var_p + 4.0 * dt * cov_pv + 4.0 * dt * dt * var_v, 1e-18))
+    sd_v = np.sqrt(np.maximum(var_v, 1e-18))
+    high = ndtr((ahead - (workspace - radius)) / sd_ahead) * ndtr(v / sd_v)
+    low = ndtr((radius - ahead) / sd_ahead) * ndtr(-v / sd_v)
+    return np.clip(high + low, 0.0, 1.0)
+
+
+def cap_speed(x: np.ndarray, max_speed: float) -> np.ndarray:
+    """x (M, 4) with each mean velocity longer than ``max_speed`` scaled back to it."""
+    speed = np.hypot(x[:, 2], x[:, 3])
+    scale = np.where(speed > max_speed, max_speed / np.maximum(speed, 1e-300), 1.0)
+    out = x.copy()
+    out[:, 2:] *= scale[:, None]
+    return out
+
+
+def reflected_step(
+    x: np.ndarray,
+    P: np.ndarray,
+    *,
+    dt: float,
+    q_vel: float | np.ndarray,
+    q_pos: float,
+    workspace: np.ndarray,
+    radius: float,
+    max_speed: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One step of the belief N(x, P), x (M, 4), P (M, 4, 4), through the wall rule.
+
+    ``q_vel``: velocity noise std per step (m/s), a number or one per obstacle (M,);
+    ``q_pos``: extra position noise std (m). Returns the mixture's mean and covariance.
+    """
+    m = len(x)
+    pre = cap_speed(x, max_speed)
+    P_pre = P.copy()
+    q2 = np.broadcast_to(np.asarray(q_vel, dtype=float) ** 2, (m,))
+    P_pre[:, 2, 2] += q2
+    P_pre[:, 3, 3] += q2
+    pi = reflection_probability(pre, P_pre, dt=dt, workspace=workspace, radius=radius)
+    # weights of (none, x, y, both), axes independent
+    w = np.stack(
+        [(1 - pi[:, 0]) * (1 - pi[:, 1]), pi[:, 0] * (1 - pi[:, 1]),
+         (1 - pi[:, 0]) * pi[:, 1], pi[:, 0] * pi[:, 1]], axis=1,
+    )  # fmt: skip
+    A = np.zeros((4, 4, 4))  # per component: p' = p + Δt·S v, v' = S v
+    A[:, 0, 0] = A[:, 1, 1] = 1.0
+    A[:, 0, 2], A[:, 1, 3] = dt * _SIGNS[:, 0], dt * _SIGNS[:, 1]
+    A[:, 2, 2], A[:, 3, 3] = _SIGNS[:, 0], _SIGNS[:, 1]
+    means = np.einsum("cij,mj->mci", A, pre)  # (M, 4 components, 4)
+    covs = np.einsum("cij,mjk,clk->mcil", A, P_pre, A)
+    mean = np.einsum("mc,mci->mi", w, means)
+    spread = means - mean[:, None, :]
+    cov = np.einsum("mc,mcij->mij", w, covs + spread[..., :, None] * spread[..., None, :])
+    cov[:, 0, 0] += q_pos**2
+    cov[:, 1, 1] += q_pos**2
+    return mean, 0.5 * (cov + np.swapaxes(cov, 1, 2))
