@@ -18,33 +18,24 @@ import os
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, make_dataclass
 from typing import Any
 
 import numpy as np
 from scipy import stats
 from threadpoolctl import threadpool_limits
 
-from riskenv import registry
+from riskenv import columns, registry
 from riskenv.checks import is_integer, is_number
 from riskenv.env import RiskNavEnv
 from riskenv.overlays import Shape
 from riskenv.policy import Predictions, obstacle_predictions, overlays, statistics
 from riskenv.scenario import Scenario
 
-NUMERIC_COLUMNS: tuple[str, ...] = (
-    "time_to_finish_s",
-    "min_d_rr_m",
-    "min_d_ro_m",
-    "mean_solve_ms",
-    "p95_solve_ms",
-    "mpc_solves",
-    "collisions",
-    "solver_failures",
-    "path_length_m",
-)
-"""The per-episode numbers a row averages: the paper's columns in its order, then
-collisions, solver failures and the mean path length of a robot."""
+NUMERIC_COLUMNS: tuple[str, ...] = columns.KEYS
+"""The per-episode numbers a row averages, from the metric spec (:mod:`riskenv.columns`):
+the paper's columns in its order, then the collisions (in all and by kind), solver
+failures, safety interventions and the mean path length of a robot."""
 
 BLAS_THREAD_VARIABLES: tuple[str, ...] = (
     "OMP_NUM_THREADS",
@@ -116,48 +107,48 @@ class EpisodeTask:
         return (self.name, self.alpha, self.scenario.name, self.seed)
 
 
-@dataclass(frozen=True)
-class EpisodeRecord:
-    """One episode's columns; ``nan`` where undefined (e.g. time to finish of a failure).
+def _record_doc() -> str:
+    described = "\n".join(f"    {c.key}: {c.doc}." for c in columns.COLUMNS)
+    return (
+        "One episode's columns; ``nan`` where undefined (e.g. time to finish of a failure).\n\n"
+        "    success: the environment's success (every robot arrived, no collision), no\n"
+        "        solver failure, and no exception.\n"
+        f"{described}\n"
+        '    error: ``"ExceptionType: message"`` if the episode raised, else ``""``; every\n'
+        "        number is then ``nan``.\n\n"
+        "    The numbers are the columns of :data:`riskenv.columns.COLUMNS`, in order, each\n"
+        "    ``nan`` unless given.\n"
+    )
 
-    success: the environment's success (every robot arrived, no collision), no solver
-        failure, and no exception.
-    time_to_finish_s: simulated time at which the last robot arrived (s).
-    min_d_rr_m / min_d_ro_m: smallest robot–robot / robot–obstacle centre distance (m).
-    mean_solve_ms / p95_solve_ms: mean and 95th percentile of the policy's
-        ``solve_times_s`` statistic (ms; ``nan`` for a policy that reports none).
-    mpc_solves: control cycles taken (the paper's "MPC solves").
-    collisions: contact events of a robot with anything.
-    solver_failures: the policy's ``solver_failures`` statistic (0 if it reports none).
-    path_length_m: distance travelled, mean over robots (m).
-    error: ``"ExceptionType: message"`` if the episode raised, else ``""``; every number
-        is then ``nan``.
-    """
 
-    policy: str
-    alpha: float | None
-    scenario: str
-    seed: int
-    success: bool
-    time_to_finish_s: float
-    min_d_rr_m: float
-    min_d_ro_m: float
-    mean_solve_ms: float
-    p95_solve_ms: float
-    mpc_solves: float
-    collisions: float
-    solver_failures: float
-    path_length_m: float
-    error: str = ""
-
+class _RecordMethods:
     def as_dict(self) -> dict[str, Any]:
         """A plain dict in field order."""
-        return asdict(self)
+        return asdict(self)  # type: ignore[call-overload]
 
     @property
     def key(self) -> tuple[str, float | None, str, int]:
         """(policy, α, scenario, seed), as :attr:`EpisodeTask.key`."""
-        return (self.policy, self.alpha, self.scenario, self.seed)
+        return (self.policy, self.alpha, self.scenario, self.seed)  # type: ignore[attr-defined]
+
+
+# The fields come from the metric spec, so that a new column is one entry there.
+EpisodeRecord = make_dataclass(
+    "EpisodeRecord",
+    [
+        ("policy", str),
+        ("alpha", "float | None"),
+        ("scenario", str),
+        ("seed", int),
+        ("success", bool),
+        *((c.key, float, field(default=math.nan)) for c in columns.COLUMNS),
+        ("error", str, field(default="")),
+    ],
+    bases=(_RecordMethods,),
+    frozen=True,
+    namespace={"__doc__": _record_doc()},
+)
+EpisodeRecord.__module__ = __name__  # pickled by reference, for worker processes
 
 
 @dataclass(frozen=True)
@@ -237,35 +228,22 @@ def _closed_loop(
 def _record(task: EpisodeTask, env: RiskNavEnv, policy: Any) -> EpisodeRecord:
     metrics = env.episode_metrics()
     info = statistics(policy)
-    solve_ms = np.asarray(info.get("solve_times_s", ()), dtype=float) * 1e3
-    failures = int(info.get("solver_failures", 0))
+    values = columns.read_episode(metrics, info)
     return EpisodeRecord(
         policy=task.name,
         alpha=task.alpha,
         scenario=task.scenario.name,
         seed=task.seed,
-        success=bool(metrics.success) and failures == 0,
-        time_to_finish_s=metrics.time_to_finish_s,
-        min_d_rr_m=metrics.min_d_rr_m,
-        min_d_ro_m=metrics.min_d_ro_m,
-        mean_solve_ms=float(solve_ms.mean()) if solve_ms.size else math.nan,
-        p95_solve_ms=float(np.percentile(solve_ms, 95)) if solve_ms.size else math.nan,
-        mpc_solves=metrics.control_cycles,
-        collisions=metrics.collisions,
-        solver_failures=failures,
-        path_length_m=float(np.mean(metrics.path_length_m)),
+        success=bool(metrics.success) and values["solver_failures"] == 0,
+        **values,
     )
 
 
 def _failed(task: EpisodeTask, err: BaseException) -> EpisodeRecord:
     where = traceback.extract_tb(err.__traceback__)[-1:] if err.__traceback__ else []
     at = f" (at {where[0].filename}:{where[0].lineno})" if where else ""
-    nan = math.nan
-    return EpisodeRecord(
-        task.name, task.alpha, task.scenario.name, task.seed, False,
-        nan, nan, nan, nan, nan, nan, nan, nan, nan,
-        error=" ".join(f"{type(err).__name__}: {err}{at}".split()),  # one line, for the CSV
-    )  # fmt: skip
+    error = " ".join(f"{type(err).__name__}: {err}{at}".split())  # one line, for the CSV
+    return EpisodeRecord(task.name, task.alpha, task.scenario.name, task.seed, False, error=error)
 
 
 def failed_outcome(task: EpisodeTask, err: BaseException) -> EpisodeOutcome:

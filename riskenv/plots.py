@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle as DiscPatch
 from matplotlib.patches import Rectangle
 
+from riskenv.columns import figure_columns
 from riskenv.episodes import EpisodeOutcome, EpisodeRecord
 from riskenv.overlays import Circle, Polyline, Shape
 from riskenv.render import OBSTACLE_COLOR, PALETTE
@@ -27,11 +28,8 @@ from riskenv.results import Results, atomic_write, episode_stem, slug
 if TYPE_CHECKING:
     from riskenv.scenario import Scenario
 
-TRADEOFF_PANELS: tuple[tuple[str, str], ...] = (
-    ("min_d_rr_m", "Min d(R,R) (m)"),
-    ("min_d_ro_m", "Min d(R,O) (m)"),
-    ("time_to_finish_s", "Time to finish (s)"),
-)
+TRADEOFF_PANELS: tuple[tuple[str, str], ...] = tuple((c.key, c.header) for c in figure_columns())
+"""(key, label) of each panel: the columns of the metric spec marked ``figure``."""
 
 
 def _rgb(color: Sequence[int]) -> tuple[float, float, float]:

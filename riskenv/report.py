@@ -42,6 +42,7 @@ from riskenv.episodes import (
 )
 from riskenv.results import (
     EPISODE_COLUMNS,
+    EPISODE_LAYOUTS,
     atomic_write,
     csv_line,
     format_table,
@@ -62,26 +63,35 @@ class DatasetError(ValueError):
 
 def read_episode_rows(path: Path) -> list[dict[str, str]]:
     """The rows of episodes.csv as text cells, the header checked; a torn last line (a
-    write cut off by a crash) is left out. :class:`DatasetError` names a file of other
-    columns or a malformed row, with its line."""
+    write cut off by a crash) is left out. A file of an older layout (before some
+    columns of :mod:`riskenv.columns` existed) reads too, its missing cells empty.
+    :class:`DatasetError` names a file of other columns or a malformed row, with its
+    line."""
     with open(path, encoding="utf-8", newline="") as f:
         text = f.read()
     reader = csv.DictReader(io.StringIO(text[: text.rfind("\n") + 1]))
     if reader.fieldnames is None:
         return []
-    if tuple(reader.fieldnames) != EPISODE_COLUMNS:
+    if tuple(reader.fieldnames) not in EPISODE_LAYOUTS:
         raise DatasetError(
             f"{path} has the columns {', '.join(reader.fieldnames)}; "
             f"expected {', '.join(EPISODE_COLUMNS)}"
         )
+    missing = dict.fromkeys(c for c in EPISODE_COLUMNS if c not in reader.fieldnames)
     rows = []
     for row in reader:
         try:
             parse_record(row)
         except (ValueError, TypeError) as err:
             raise DatasetError(f"{path}:{reader.line_num}: malformed row: {err}") from None
-        rows.append(row)
+        rows.append({c: row.get(c, "") for c in EPISODE_COLUMNS} if missing else row)
     return rows
+
+
+def layout_is_current(path: Path) -> bool:
+    """Whether the header of episodes.csv at ``path`` is :data:`EPISODE_COLUMNS`."""
+    with open(path, encoding="utf-8", newline="") as f:
+        return tuple(next(csv.reader(f), ())) == EPISODE_COLUMNS
 
 
 def row_key(row: dict[str, str]) -> EpisodeKey:
@@ -93,9 +103,10 @@ def row_key(row: dict[str, str]) -> EpisodeKey:
 def parse_record(row: dict[str, str]) -> EpisodeRecord:
     """The :class:`EpisodeRecord` of a row of episodes.csv (empty numbers as NaN)."""
     if None in row or None in row.values():
-        raise ValueError(f"{len(EPISODE_COLUMNS)} cells expected")
+        raise ValueError(f"{len([k for k in row if k is not None])} cells expected")
     policy, alpha, scenario, seed = row_key(row)
-    numbers = {c: math.nan if row[c] == "" else float(row[c]) for c in NUMERIC_COLUMNS}
+    cells = {c: row.get(c, "") for c in NUMERIC_COLUMNS}  # an older layout lacks some
+    numbers = {c: math.nan if v == "" else float(v) for c, v in cells.items()}
     success = row["success"] == "True"
     return EpisodeRecord(policy, alpha, scenario, seed, success, **numbers, error=row["error"])
 
@@ -146,7 +157,10 @@ class EpisodeLog:
         self.path = path
         kept = resume and path.exists() and path.stat().st_size > 0
         self.earlier = read_episode_rows(path) if kept else []
-        if kept:
+        if kept and not layout_is_current(path):  # an older layout: rewritten in this one
+            lines = [csv_line(EPISODE_COLUMNS), *(csv_line(r.values()) for r in self.earlier)]
+            atomic_write(path, lambda f: f.write("".join(lines)))
+        elif kept:
             with open(path, "rb+") as f:  # drop a torn last line, if any
                 data = f.read()
                 f.truncate(data.rfind(b"\n") + 1)

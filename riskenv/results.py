@@ -7,17 +7,20 @@ file):
 ``results.json``
     ``{"rows": [...], "meta": {...}}``. ``rows`` holds one record per (policy, α,
     scenario) with exactly the keys :data:`~riskenv.episodes.ROW_KEYS`: ``policy``
-    (the name given), ``alpha`` (``null`` for a policy that takes no α), ``scenario``,
-    ``episodes``, ``success_rate`` (0–1), then the means over episodes of
-    ``time_to_finish_s``, ``min_d_rr_m``, ``min_d_ro_m``, ``mean_solve_ms``,
-    ``p95_solve_ms``, ``mpc_solves``, ``collisions``, ``solver_failures`` and
-    ``path_length_m`` (a robot's mean path length); with more than one episode each of
-    these nine has a ``<key>_ci95`` companion (Student-t 95% half-width). Means
-    ignore NaN (see :func:`riskenv.episodes.mean_ci95`); a value that is undefined is
-    written as ``null``. ``meta`` (:func:`run_meta`) holds the command line, the
-    versions, the grid (``policies`` and their ``options``, ``alphas``, ``scenarios``
-    with their fields, ``seeds``; see :meth:`riskenv.sweep.Sweep.describe`), the run's
-    settings (``overrides``, ``workers``, ``backend``, ``address``), the number of
+    (the name given), ``alpha`` (``null`` for a policy that takes no α), ``scenario``
+    (its name, with its overrides: ``paper-3r2o[sigma_meas=0.5]``), ``episodes`` (how
+    many the row holds), ``success_rate`` (0–1), then the mean over episodes of each
+    column of the metric spec, :data:`riskenv.columns.COLUMNS` (``time_to_finish_s``,
+    ``min_d_rr_m``, ``min_d_ro_m``, ``mean_solve_ms``, ``p95_solve_ms``, ``mpc_solves``,
+    ``collisions`` and by kind ``collisions_robot``, ``collisions_obstacle``,
+    ``collisions_wall``, ``solver_failures``, ``safety_interventions``,
+    ``path_length_m``); with more than one episode each of these has a ``<key>_ci95``
+    companion (Student-t 95% half-width). Means ignore NaN (see
+    :func:`riskenv.episodes.mean_ci95`); a value that is undefined is written as
+    ``null``. ``meta`` (:func:`run_meta`) holds the command line, the versions, the
+    grid (``policies`` and their ``options``, ``alphas``, ``scenarios`` with their
+    fields, ``seeds``; see :meth:`riskenv.sweep.Sweep.describe`), the run's settings
+    (``overrides``, ``workers``, ``backend``, ``address``), the number of
     ``resumed_episodes`` skipped and the ``failed_episodes``.
 ``summary.csv``
     The rows of results.json as a table: the columns :data:`SUMMARY_COLUMNS`
@@ -27,8 +30,10 @@ file):
     One row per episode, the fields of :class:`~riskenv.episodes.EpisodeRecord`
     (:data:`EPISODE_COLUMNS`): ``policy`` (the row name, see :mod:`riskenv.sweep`),
     ``alpha`` (empty for a policy without α), ``scenario``, ``seed``, ``success``
-    (``True``/``False``), the same nine numbers and ``error`` (empty unless the episode
-    raised or its worker died). Undefined numbers are empty cells. The harness appends
+    (``True``/``False``), the columns of :data:`riskenv.columns.COLUMNS` and ``error``
+    (empty unless the episode raised or its worker died). Undefined numbers are empty
+    cells. A file written before a column existed (its layout, ``since``) still reads
+    and resumes: the column is empty in its old rows. The harness appends
     each episode as it finishes (:class:`riskenv.report.EpisodeLog`, one whole line
     each), so the file
     of an interrupted run holds the episodes that finished; when the run ends, the file
@@ -60,24 +65,15 @@ from typing import IO, Any
 
 import numpy as np
 
+from riskenv.columns import COLUMNS, COUNT, LAYOUT_VERSION, keys_of_layout
 from riskenv.episodes import NUMERIC_COLUMNS, ROW_KEYS, EpisodeOutcome, EpisodeRecord
 from riskenv.overlays import Circle
 from riskenv.scenario import Scenario
 
-# (row key, header, decimals, integral when from one episode)
-COLUMNS: tuple[tuple[str, str, int, bool], ...] = (
-    ("time_to_finish_s", "Time to finish (s)", 2, False),
-    ("min_d_rr_m", "Min d(R,R) (m)", 3, False),
-    ("min_d_ro_m", "Min d(R,O) (m)", 3, False),
-    ("mean_solve_ms", "Mean solve (ms)", 2, False),
-    ("p95_solve_ms", "P95 solve (ms)", 2, False),
-    ("mpc_solves", "MPC solves", 1, True),
-    ("collisions", "Collisions", 2, True),
-    ("solver_failures", "Solver failures", 2, True),
-    ("path_length_m", "Path length (m)", 2, False),
-)
-HEADERS: tuple[str, ...] = ("Policy", "Scenario", "α", "Success", *(c[1] for c in COLUMNS))
-"""The printed table's column headers, in order."""
+HEADERS: tuple[str, ...] = (
+    "Policy", "Scenario", "α", "Success", "Episodes", *(c.header for c in COLUMNS),
+)  # fmt: skip
+"""The printed table's column headers, in order (the numbers' from :mod:`riskenv.columns`)."""
 
 MISSING = "–"
 VERSIONED = ("riskenv", "numpy", "scipy", "pettingzoo", "gymnasium", "pymunk", "filterpy")
@@ -86,6 +82,12 @@ FAILURE_KEYS = ("policy", "alpha", "scenario", "seed", "error")
 
 EPISODE_COLUMNS: tuple[str, ...] = tuple(f.name for f in fields(EpisodeRecord))
 """The columns of episodes.csv."""
+EPISODE_LAYOUTS: tuple[tuple[str, ...], ...] = tuple(
+    (*EPISODE_COLUMNS[:5], *keys_of_layout(version), "error")
+    for version in range(1, LAYOUT_VERSION + 1)
+)
+"""The headers of episodes.csv that read back: this one, and those written before a
+column was added (:attr:`riskenv.columns.Column.since`)."""
 SUMMARY_COLUMNS: tuple[str, ...] = (*ROW_KEYS, *(f"{c}_ci95" for c in NUMERIC_COLUMNS))
 """The columns of summary.csv."""
 
@@ -118,8 +120,26 @@ class Results:
         return [o.record for o in self.outcomes]
 
     def table(self) -> str:
-        """The paper's table as GitHub Markdown (see :func:`format_table`)."""
+        """The rows as the paper's table, GitHub Markdown (what the CLI prints): policy,
+        scenario, α, success ("Yes"/"No" for one episode, else the rate), episodes, then
+        each column of :data:`riskenv.columns.COLUMNS` (mean ± 95% CI over episodes)."""
         return format_table(self.rows)
+
+    def __repr__(self) -> str:
+        """The counts (rows, episodes, failed, resumed, files), then :meth:`table`; the
+        outcomes' trajectories are left out (they run to megabytes)."""
+        held = sum(r["episodes"] for r in self.rows)
+        failed = len(self.meta.get("failed_episodes", ()))
+        resumed = self.meta.get("resumed_episodes", 0)
+        counts = [
+            f"{len(self.rows)} rows",
+            f"{held} episodes",
+            f"{failed} failed",
+            f"{len(self.outcomes)} run now",
+            *([f"{resumed} resumed"] if resumed else []),
+            *([f"{len(self.files)} files written"] if self.files else []),
+        ]
+        return f"<Results: {', '.join(counts)}>\n{self.table()}"
 
     def save(
         self, out: str | os.PathLike[str], plot: bool = False, episodes: bool = True
@@ -181,10 +201,13 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
             str(row["scenario"]),
             format_alpha(row["alpha"]),
             format_success(row),
+            str(row["episodes"]),
         ]
-        for key, _, decimals, integral in COLUMNS:
-            ci = row.get(f"{key}_ci95") if several else None
-            cells.append(format_cell(row[key], ci, decimals, integral and not several))
+        for c in COLUMNS:
+            ci = row.get(f"{c.key}_ci95") if several else None
+            cells.append(
+                format_cell(row.get(c.key), ci, c.decimals, c.kind == COUNT and not several)
+            )
         lines.append(cells)
     widths = [max(len(line[i]) for line in lines) for i in range(len(HEADERS))]
 

@@ -25,14 +25,16 @@ FAST = {"max_steps": 30}
 TAGGED = "test_evaluate:Tagged"
 # The paper's columns (SPEC.md, "Evaluation protocol") plus ours, as printed.
 PAPER_HEADERS = [
-    "Policy", "Scenario", "α", "Success", "Time to finish (s)", "Min d(R,R) (m)",
+    "Policy", "Scenario", "α", "Success", "Episodes", "Time to finish (s)", "Min d(R,R) (m)",
     "Min d(R,O) (m)", "Mean solve (ms)", "P95 solve (ms)", "MPC solves", "Collisions",
-    "Solver failures", "Path length (m)",
+    "Robot collisions", "Obstacle collisions", "Wall collisions", "Solver failures",
+    "Safety interventions", "Path length (m)",
 ]  # fmt: skip
 DOCUMENTED_ROW_KEYS = {
     "policy", "alpha", "scenario", "episodes", "success_rate", "time_to_finish_s",
     "min_d_rr_m", "min_d_ro_m", "mean_solve_ms", "p95_solve_ms", "mpc_solves",
-    "collisions", "solver_failures", "path_length_m",
+    "collisions", "collisions_robot", "collisions_obstacle", "collisions_wall",
+    "solver_failures", "safety_interventions", "path_length_m",
 }  # fmt: skip
 CI_KEYS = {f"{k}_ci95" for k in DOCUMENTED_ROW_KEYS - {"policy", "alpha", "scenario", "episodes", "success_rate"}}  # fmt: skip
 SOLO = riskenv.Scenario(
@@ -144,8 +146,9 @@ def test_means_and_intervals_ignore_nan():
     assert mean == 5.0 and math.isnan(half)
     assert all(math.isnan(v) for v in mean_ci95([math.nan, math.nan]))
     nan = math.nan
-    ok = EpisodeRecord("p", 0.9, "s", 7, True, 8.0, 1, 1, 1, 1, 40, 0, 0, 8.0)
-    failed = EpisodeRecord("p", 0.9, "s", 8, False, nan, 1, 1, 1, 1, 300, 2, 0, 8.0)
+    same = dict(min_d_rr_m=1, min_d_ro_m=1, mean_solve_ms=1, p95_solve_ms=1, path_length_m=8.0)
+    ok = EpisodeRecord("p", 0.9, "s", 7, True, 8.0, mpc_solves=40, collisions=0, **same)
+    failed = EpisodeRecord("p", 0.9, "s", 8, False, nan, mpc_solves=300, collisions=2, **same)
     row = aggregate([ok, failed])
     assert row["success_rate"] == 0.5
     assert row["time_to_finish_s"] == 8.0 and math.isnan(row["time_to_finish_s_ci95"])
@@ -255,7 +258,7 @@ def test_cli_prints_the_paper_table():
     header, rule, row = done.stdout.splitlines()[:3]
     assert [c.strip() for c in header.strip("|").split("|")] == PAPER_HEADERS
     cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[:4] == ["random", "paper-3r2o", "–", "No"] and cells[9] == "300"
+    assert cells[:5] == ["random", "paper-3r2o", "–", "No", "1"] and cells[10] == "300"
     assert set(rule) == {"|", "-"}
 
 
@@ -268,8 +271,8 @@ def test_cli_fills_every_column_for_the_mpc():
     header, _, row = done.stdout.splitlines()[:3]
     assert [c.strip() for c in header.strip("|").split("|")] == PAPER_HEADERS
     cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[:4] == ["mpc", "paper-3r2o", "0.95", "Yes"]
-    assert all(float(c) >= 0 for c in cells[4:])  # time, clearances, solve times, counts
+    assert cells[:5] == ["mpc", "paper-3r2o", "0.95", "Yes", "1"]
+    assert all(float(c) >= 0 for c in cells[5:])  # time, clearances, solve times, counts
 
 
 def test_cli_bad_out_exits_2_before_running(tmp_path, capsys):
@@ -415,5 +418,5 @@ def test_table_shows_rates_and_intervals_for_several_episodes():
     lines = format_table([row, single]).splitlines()
     several = [c.strip() for c in lines[2].strip("|").split("|")]
     one = [c.strip() for c in lines[3].strip("|").split("|")]
-    assert several[2:6] == ["0.90", "67%", "1.00", "1.000 ± 0.250"]  # no CI where it is NaN
-    assert one[3] == "Yes" and one[7] == "–" and one[9] == "41"
+    assert several[2:7] == ["0.90", "67%", "3", "1.00", "1.000 ± 0.250"]  # no CI where NaN
+    assert one[3:5] == ["Yes", "1"] and one[8] == "–" and one[10] == "41"

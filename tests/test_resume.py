@@ -23,6 +23,7 @@ from sweep_policies import (
 
 from riskenv import report
 from riskenv.evaluate import main
+from riskenv.results import EPISODE_COLUMNS
 
 
 def test_resume_after_an_interrupt_runs_only_the_missing_episodes(tmp_path, capsys, monkeypatch):
@@ -78,7 +79,7 @@ def test_ctrl_c_leaves_whole_rows(tmp_path):
     assert proc.returncode == 130, err
     text = (out / "episodes.csv").read_text()
     assert text.endswith("\n") and 2 <= len(read_rows(out)) < 40
-    assert all(len(r) == 15 and None not in r.values() for r in read_rows(out))
+    assert all(len(r) == len(EPISODE_COLUMNS) and None not in r.values() for r in read_rows(out))
 
 
 def test_an_existing_dataset_is_kept_unless_resume_or_overwrite_is_given(tmp_path, capsys):
