@@ -270,7 +270,8 @@ def parallel_env(
     """The parallel environment for a named (or given) scenario, with fields overridden.
 
     ``overrides`` are :class:`~riskenv.scenario.Scenario` fields, e.g.
-    ``parallel_env("paper-5r4o", max_steps=200, sigma_meas=0.1)``; ``max_cycles`` is
+    ``parallel_env("paper-5r4o", max_steps=200, sigma_meas=0.1)``, whose scenario is
+    named by them, ``paper-5r4o[max_steps=200,sigma_meas=0.1]``; ``max_cycles`` is
     accepted as PettingZoo's name for ``max_steps``.
     """
     if "max_cycles" in overrides:
@@ -284,8 +285,7 @@ def parallel_env(
     unknown = unknown_fields(overrides, "parallel_env() option", "render_mode, reward_weights")
     if unknown:
         raise ValueError(unknown)
-    if overrides:
-        scenario = scenario.replace(**overrides)
+    scenario = scenarios.overridden(scenario, overrides)  # named by them: paper-5r4o[max_steps=200]
     return RiskNavEnv(scenario, render_mode=render_mode, reward_weights=reward_weights)
 
 

@@ -41,7 +41,7 @@ from riskenv import sweep as sweeps
 from riskenv.backends import make_backend, run_tasks
 from riskenv.episodes import EpisodeTask, aggregate, check_count, group_records
 from riskenv.episodes import check_alpha as check_alpha  # the harness's check, re-exported
-from riskenv.report import EpisodeLog, record_scenarios
+from riskenv.report import EpisodeLog, record_scenarios, recorded_names
 from riskenv.results import Results, run_meta
 from riskenv.scenario import Scenario
 from riskenv.sweep import PolicyEntry, Sweep
@@ -161,7 +161,7 @@ class Evaluation:
         sc = scenarios.get(self.scenario) if isinstance(self.scenario, str) else self.scenario
         if not isinstance(sc, Scenario):
             raise ValueError(f"scenario must be a name or a Scenario, got {self.scenario!r}")
-        sc = sc.replace(**self.overrides) if self.overrides else sc
+        sc = scenarios.overridden(sc, self.overrides)
         first = sc.seed if self.seed is None else self.seed
         seeds = tuple(range(first, first + self.episodes))
         entries = tuple(PolicyEntry(p, self.policy_options(p)) for p in self.policies)
@@ -180,10 +180,14 @@ class Evaluation:
         """The (policy row name, α) of each row, in order; α ``None`` without α."""
         return [(entry.label, alpha) for entry, alpha in self.grid().rows()]
 
+    @property
+    def render_mode(self) -> str | None:
+        """The episodes' render mode: ``"human"``, ``"rgb_array"`` (a video) or ``None``."""
+        return "human" if self.render else ("rgb_array" if self.video else None)
+
     def tasks(self) -> list[EpisodeTask]:
         """One task per (scenario, row, seed), row by row."""
-        mode = "human" if self.render else ("rgb_array" if self.video else None)
-        return self.grid().tasks(mode)
+        return self.grid().tasks(self.render_mode)
 
 
 def run(
@@ -269,7 +273,9 @@ def execute(
     if resume and out is None:
         raise ValueError("resume needs out, the directory whose episodes.csv it continues")
     grid = config.grid()
-    tasks = config.tasks()
+    if resume:  # an older run in out may have named an overridden scenario otherwise
+        grid = recorded_names(Path(out), grid)
+    tasks = grid.tasks(config.render_mode)
     fps = max(1, round(1.0 / grid.scenarios[0].dt))
     backend = make_backend(config.backend, config.workers, config.address, config.video, fps)
     described = grid.describe()

@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -52,6 +53,7 @@ from riskenv.results import (
     write_trajectory,
 )
 from riskenv.scenario import Scenario
+from riskenv.sweep import Sweep, scenario_fields
 
 EpisodeKey = tuple[str, float | None, str, int]
 """(policy, α, scenario, seed): one episode of a grid, as ``EpisodeRecord.key``."""
@@ -142,6 +144,35 @@ def record_scenarios(directory: Path, defined: dict[str, Any], resume: bool = Fa
                 "(--overwrite, or another --out)"
             )
     write_json(path, {**earlier, **now})
+
+
+def recorded_names(directory: Path, grid: Sweep) -> Sweep:
+    """``grid`` with each overridden scenario named as an older run in ``directory``
+    named it, so that the directory resumes: before scenarios were named by their
+    overrides, ``paper-3r2o`` with ``max_steps=8`` was ``paper-3r2o``. A scenario keeps
+    its base name when ``scenarios.json`` records that name with the same settings, or
+    (a run older still) when there is no such file and ``episodes.csv`` holds episodes
+    of that name."""
+    path = directory / SCENARIOS_FILE
+    earlier = json.loads(path.read_text()) if path.is_file() else None
+    if earlier is None:
+        log = directory / "episodes.csv"
+        rows = read_episode_rows(log) if log.is_file() and log.stat().st_size else []
+        held = {row["scenario"] for row in rows}
+    named = []
+    for sc in grid.scenarios:
+        base = sc.name.partition("[")[0]
+        if base != sc.name and (earlier is None or sc.name not in earlier):
+            now = json.loads(json.dumps(to_json(scenario_fields(sc))))
+            if earlier is None:
+                same = base in held
+            else:
+                same = base in earlier and all(
+                    earlier[base].get(k) == v for k, v in now.items() if k not in ("name", "seed")
+                )
+            sc = dataclasses.replace(sc, name=base) if same else sc
+        named.append(sc)
+    return dataclasses.replace(grid, scenarios=tuple(named))
 
 
 class EpisodeLog:

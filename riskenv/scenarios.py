@@ -7,23 +7,38 @@ families are patterns with a size in the name (``circle-50``, ``random-20r20o``)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from typing import Any
 
 from riskenv.patterns import CirclePlacement, CrossingPlacement, LanesPlacement
 from riskenv.placement import RandomPlacement
-from riskenv.scenario import Scenario
+from riskenv.scenario import Scenario, field_names
 
 _PRESETS: dict[str, Callable[[], Scenario]] = {}
 _FAMILIES: dict[str, tuple[re.Pattern[str], Callable[..., Scenario]]] = {}
 
 
-def register(name: str, factory: Callable[[], Scenario], *, overwrite: bool = False) -> None:
-    """Make ``get(name)`` return ``factory()``."""
+def register(
+    name: str, scenario: Scenario | Callable[[], Scenario], *, overwrite: bool = False
+) -> None:
+    """Make ``get(name)`` return ``scenario``, or ``scenario()`` for a factory (called at
+    each ``get``); anything else raises ``TypeError`` at once, naming it."""
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"a scenario name must be a non-empty string, got {name!r}")
     if name in _PRESETS and not overwrite:
         raise ValueError(f"scenario {name!r} is already registered (pass overwrite=True)")
-    _PRESETS[name] = factory
+    if isinstance(scenario, Scenario):
+        _PRESETS[name] = lambda: scenario  # frozen: sharing it is safe
+    elif callable(scenario):
+        _PRESETS[name] = scenario
+    else:
+        raise TypeError(
+            f"register({name!r}, …) needs a Scenario or a function returning one, "
+            f"got {type(scenario).__name__} {scenario!r}"
+        )
 
 
 def names() -> list[str]:
@@ -39,7 +54,12 @@ def families() -> list[str]:
 def get(name: str) -> Scenario:
     """The scenario called ``name``; an unknown name raises ``ValueError`` listing the known."""
     if name in _PRESETS:
-        return _PRESETS[name]()
+        made = _PRESETS[name]()
+        if not isinstance(made, Scenario):
+            raise ValueError(
+                f"the factory registered as {name!r} returned {made!r}, not a Scenario"
+            )
+        return made
     for pattern, factory in _FAMILIES.values():
         match = pattern.fullmatch(name)
         if match:
@@ -48,6 +68,50 @@ def get(name: str) -> Scenario:
         f"unknown scenario {name!r}; known scenarios: {', '.join(names())}; "
         f"families: {', '.join(families())}"
     )
+
+
+UNNAMED_FIELDS = ("name", "seed")
+"""Fields left out of an overridden scenario's name: the name itself, and the default
+seed (each episode's seed is in its own key)."""
+
+
+def overridden(scenario: Scenario, overrides: Mapping[str, Any]) -> Scenario:
+    """``scenario`` with ``overrides`` applied (validated), named by what differs from
+    the scenario it was derived from: ``paper-3r2o`` with ``sigma_meas=0.5`` is
+    ``paper-3r2o[sigma_meas=0.5]`` in every table and file. Overriding an overridden
+    preset names all its differences from the preset (``paper-3r2o[max_steps=30,
+    sigma_meas=0.5]``); an explicit ``name`` is kept as given."""
+    if not overrides:
+        return scenario
+    changed = scenario.replace(**overrides)
+    if "name" in overrides:
+        return changed
+    base, reference = _origin(scenario)
+    shown = [
+        f"{key}={_shown(getattr(changed, key))}"
+        for key in field_names()
+        if key not in UNNAMED_FIELDS and getattr(changed, key) != getattr(reference, key)
+    ]
+    name = f"{base}[{','.join(shown)}]" if shown else base
+    return dataclasses.replace(changed, name=name)
+
+
+def _origin(scenario: Scenario) -> tuple[str, Scenario]:
+    """(base name, the scenario to compare with): the registered one for a name such
+    as ``paper-3r2o[max_steps=30]``, else ``scenario`` itself."""
+    base, bracket, _ = scenario.name.partition("[")
+    if bracket and scenario.name.endswith("]"):
+        try:
+            return base, get(base)
+        except ValueError:
+            pass
+    return scenario.name, scenario
+
+
+def _shown(value: Any) -> str:
+    if isinstance(value, tuple):
+        return "(" + ",".join(_shown(v) for v in value) + ")"
+    return value if isinstance(value, str) else repr(value)
 
 
 def _family(label: str, regex: str) -> Callable[[Callable[..., Scenario]], Callable[..., Scenario]]:

@@ -13,7 +13,8 @@ The schema (``examples/sweep.toml`` is the worked example)::
     [[scenario]]                      # one table per scenario, at least one
     name = "paper-5r4o"               # a preset or family name (riskenv.scenarios)
     overrides = {max_steps = 200}     # optional Scenario fields to replace
-    label = "paper-5r4o-short"        # optional: its name in the rows (default: name)
+    label = "paper-5r4o-short"        # optional: its name in the rows (default: the name
+                                      # with its overrides, paper-5r4o[max_steps=200])
 
 Every policy runs on every scenario for every seed: once per α if it takes ``alpha=``,
 else once, with α empty. A policy's row name (the ``policy`` column of episodes.csv
@@ -128,7 +129,8 @@ class Sweep:
         """The same grid with ``overrides`` replaced in every scenario."""
         if not overrides:
             return self
-        return replace(self, scenarios=tuple(s.replace(**overrides) for s in self.scenarios))
+        named = tuple(scenarios.overridden(s, overrides) for s in self.scenarios)
+        return replace(self, scenarios=named)
 
     def describe(self) -> dict[str, Any]:
         """The grid as plain data, for results.json's ``meta``."""
@@ -377,6 +379,8 @@ class _Reader:
             except (ValueError, TypeError) as err:
                 raise self.fail((*where, key), str(err)) from None
         try:
-            return sc.replace(**overrides, **({"name": label} if label else {}))
+            if label:
+                return sc.replace(**overrides, name=label)
+            return scenarios.overridden(sc, overrides)  # named by them: paper-3r2o[max_steps=8]
         except (ValueError, TypeError) as err:
             raise self.fail(where, str(err)) from None

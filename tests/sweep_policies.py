@@ -37,6 +37,7 @@ overrides = {max_steps = 10}
 """
 # 2 scenarios × (random once + Steady at two α) × 3 seeds
 GRID_EPISODES = 18
+P3, CR = "paper-3r2o[max_steps=15]", "crossing[max_steps=10]"  # GRID's scenarios, by name
 
 
 class Steady:

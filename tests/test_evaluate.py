@@ -113,7 +113,7 @@ def test_one_episode_gives_one_row_with_the_paper_columns():
     (row,) = results.rows
     assert list(row) == list(ROW_KEYS) and set(row) == DOCUMENTED_ROW_KEYS
     assert (row["policy"], row["alpha"], row["scenario"], row["episodes"]) == (
-        "random", None, "paper-3r2o", 1,
+        "random", None, "paper-3r2o[max_steps=30]", 1,
     )  # fmt: skip
     (episode,) = results.episodes
     assert episode.seed == 7  # the paper presets' seed
@@ -185,7 +185,9 @@ def test_an_episode_that_raises_is_one_failed_record_and_the_run_goes_on(tmp_pat
     assert row["episodes"] == 3 and row["mpc_solves"] == 30  # NaN of the crash left out
     assert [f["seed"] for f in results.meta["failed_episodes"]] == [8]
     partial = np.load(
-        tmp_path / "trajectories" / "test_evaluate-RaisesOnSeed_anone_paper-3r2o_s8.npz"
+        tmp_path
+        / "trajectories"
+        / "test_evaluate-RaisesOnSeed_anone_paper-3r2o-max_steps-30-_s8.npz"
     )
     assert partial["robots"].shape == (3, 3, 2)  # reset + the two steps before the crash
 
@@ -367,8 +369,9 @@ def test_cli_out_writes_results_episodes_and_trajectories(tmp_path, capsys):
 
     files = sorted(p.name for p in (tmp_path / "trajectories").iterdir())
     assert files == [
-        "random_anone_paper-3r2o_s7.npz", "random_anone_paper-3r2o_s8.npz",
-        "test_evaluate-Tagged_a0.9_paper-3r2o_s7.npz", "test_evaluate-Tagged_a0.9_paper-3r2o_s8.npz",
+        "random_anone_paper-3r2o-max_steps-30-_s7.npz", "random_anone_paper-3r2o-max_steps-30-_s8.npz",
+        "test_evaluate-Tagged_a0.9_paper-3r2o-max_steps-30-_s7.npz",
+        "test_evaluate-Tagged_a0.9_paper-3r2o-max_steps-30-_s8.npz",
     ]  # fmt: skip
     with np.load(tmp_path / "trajectories" / files[2]) as npz:
         assert set(npz.files) == {
@@ -390,11 +393,11 @@ def test_cli_plot_writes_the_trajectory_trade_off_and_comparison_figures(tmp_pat
     assert main(argv) == 0
     pngs = sorted(p.name for p in tmp_path.glob("*.png"))
     assert pngs == [
-        "comparison_paper-3r2o.png",
-        "tradeoff_paper-3r2o.png",
-        "trajectory_random_anone_paper-3r2o_s7.png",
-        "trajectory_test_evaluate-Tagged_a0.99_paper-3r2o_s7.png",
-        "trajectory_test_evaluate-Tagged_a0.9_paper-3r2o_s7.png",
+        "comparison_paper-3r2o-max_steps-30-.png",
+        "tradeoff_paper-3r2o-max_steps-30-.png",
+        "trajectory_random_anone_paper-3r2o-max_steps-30-_s7.png",
+        "trajectory_test_evaluate-Tagged_a0.99_paper-3r2o-max_steps-30-_s7.png",
+        "trajectory_test_evaluate-Tagged_a0.9_paper-3r2o-max_steps-30-_s7.png",
     ]
     for name in pngs:
         data = (tmp_path / name).read_bytes()
@@ -404,7 +407,7 @@ def test_cli_plot_writes_the_trajectory_trade_off_and_comparison_figures(tmp_pat
 def test_one_alpha_and_one_policy_write_no_trade_off_or_comparison_figure(tmp_path):
     run(policies=[TAGGED], overrides=FAST, out=tmp_path, plot=True)
     assert [p.name for p in tmp_path.glob("*.png")] == [
-        "trajectory_test_evaluate-Tagged_a0.95_paper-3r2o_s7.png"
+        "trajectory_test_evaluate-Tagged_a0.95_paper-3r2o-max_steps-30-_s7.png"
     ]
 
 

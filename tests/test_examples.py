@@ -111,4 +111,4 @@ def test_the_harness_evaluates_the_custom_policy_by_module_path():
         "--quiet",
     )
     assert done.returncode == 0, done.stderr
-    assert "| examples.custom_policy:MyPolicy | paper-3r2o |" in done.stdout
+    assert "| examples.custom_policy:MyPolicy | paper-3r2o[max_steps=20] |" in done.stdout

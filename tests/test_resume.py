@@ -35,7 +35,10 @@ def test_resume_after_an_interrupt_runs_only_the_missing_episodes(tmp_path, caps
     assert "episodes.csv keeps the finished episodes" in capsys.readouterr().err
     assert Counted.RUNS == [3, 4] and [r["seed"] for r in read_rows(out)] == ["3", "4"]
     assert report.main([out]) == 0  # the interrupted file is a dataset already
-    assert "| sweep_policies:Counted | paper-3r2o | 0.95 | 0%      |" in capsys.readouterr().out
+    assert (
+        "| sweep_policies:Counted | paper-3r2o[max_steps=8] | 0.95 | 0%      | 2 "
+        in capsys.readouterr().out
+    )
     with open(Path(out) / "summary.csv", newline="") as f:
         assert [row["episodes"] for row in csv.DictReader(f)] == ["2"]
 
@@ -95,17 +98,33 @@ def test_an_existing_dataset_is_kept_unless_resume_or_overwrite_is_given(tmp_pat
     assert len(read_rows(tmp_path / "out")) == 2
 
 
+def labelled(grid, label):
+    return grid.replace('name = "paper-3r2o"', f'name = "paper-3r2o"\nlabel = "{label}"')
+
+
 def test_resume_refuses_a_scenario_defined_otherwise_naming_the_change(tmp_path, capsys):
-    assert run_sweep(tmp_path, policy_grid("random", "[3, 4]", steps=8))[0] == 0
+    assert run_sweep(tmp_path, labelled(policy_grid("random", "[3, 4]", steps=8), "short"))[0] == 0
     out = tmp_path / "out"
     before = (out / "episodes.csv").read_text()
     with pytest.raises(SystemExit) as exit_:
-        run_sweep(tmp_path, policy_grid("random", "[3, 4, 5]", steps=9), "--resume")
+        run_sweep(
+            tmp_path, labelled(policy_grid("random", "[3, 4, 5]", steps=9), "short"), "--resume"
+        )
     err = capsys.readouterr().err
     assert exit_.value.code == 2
-    assert "holds episodes of scenario 'paper-3r2o' with other settings" in err
+    assert "holds episodes of scenario 'short' with other settings" in err
     assert "max_steps=8 there, 9 now" in err
     assert (out / "episodes.csv").read_text() == before  # untouched
+
+
+def test_resume_with_other_overrides_adds_rows_named_by_them(tmp_path):
+    assert run_sweep(tmp_path, policy_grid("random", "[3, 4]", steps=8))[0] == 0
+    assert run_sweep(tmp_path, policy_grid("random", "[3]", steps=9), "--resume")[0] == 0
+    rows = read_rows(tmp_path / "out")
+    assert [(r["scenario"], r["seed"], r["mpc_solves"]) for r in rows] == [
+        ("paper-3r2o[max_steps=9]", "3", "9"),
+        ("paper-3r2o[max_steps=8]", "3", "8"), ("paper-3r2o[max_steps=8]", "4", "8"),
+    ]  # fmt: skip
 
 
 def test_resume_may_add_seeds_and_scenarios_and_records_them_all(tmp_path):
@@ -113,13 +132,37 @@ def test_resume_may_add_seeds_and_scenarios_and_records_them_all(tmp_path):
     crossing = policy_grid("random", "[3, 4]") + '[[scenario]]\nname = "crossing"\n'
     assert run_sweep(tmp_path, crossing, "--resume")[0] == 0
     defined = json.loads((tmp_path / "out" / report.SCENARIOS_FILE).read_text())
-    assert set(defined) == {"paper-3r2o", "crossing"} and defined["paper-3r2o"]["max_steps"] == 8
+    assert set(defined) == {"paper-3r2o[max_steps=8]", "crossing"}
+    assert defined["paper-3r2o[max_steps=8]"]["max_steps"] == 8
     assert len(read_rows(tmp_path / "out")) == 4
+
+
+def as_an_older_version_named_it(out, scenarios_json=True):
+    """Name the scenario of out's episodes by its preset, as riskenv 0.1.0 did."""
+    path = out / "episodes.csv"
+    path.write_text(path.read_text().replace("paper-3r2o[max_steps=8]", "paper-3r2o"))
+    defined = out / report.SCENARIOS_FILE
+    if scenarios_json:
+        fields = json.loads(defined.read_text())["paper-3r2o[max_steps=8]"]
+        defined.write_text(json.dumps({"paper-3r2o": {**fields, "name": "paper-3r2o"}}))
+    else:
+        defined.unlink()
+
+
+def test_resume_of_an_older_run_keeps_its_scenario_names(tmp_path):
+    assert run_sweep(tmp_path, policy_grid("random", "[3]"))[0] == 0
+    as_an_older_version_named_it(tmp_path / "out")
+    assert run_sweep(tmp_path, policy_grid("random", "[3, 4]"), "--resume")[0] == 0
+    rows = read_rows(tmp_path / "out")
+    assert [(r["scenario"], r["seed"]) for r in rows] == [("paper-3r2o", "3"), ("paper-3r2o", "4")]
+    assert run_sweep(tmp_path, policy_grid("random", "[3]", steps=9), "--resume")[0] == 0
+    names = [r["scenario"] for r in read_rows(tmp_path / "out")]  # other settings: a new row
+    assert names == ["paper-3r2o[max_steps=9]", "paper-3r2o", "paper-3r2o"]
 
 
 def test_resume_of_a_run_without_scenarios_json_goes_on_and_writes_it(tmp_path):
     assert run_sweep(tmp_path, policy_grid("random", "[3]"))[0] == 0
-    (tmp_path / "out" / report.SCENARIOS_FILE).unlink()  # as an older version left it
+    as_an_older_version_named_it(tmp_path / "out", scenarios_json=False)
     assert run_sweep(tmp_path, policy_grid("random", "[3, 4]", steps=9), "--resume")[0] == 0
     assert (tmp_path / "out" / report.SCENARIOS_FILE).is_file()
     assert [r["seed"] for r in read_rows(tmp_path / "out")] == ["3", "4"]

@@ -200,3 +200,23 @@ def test_a_min_travel_longer_than_the_workspace_fails_when_built():
         match=r"min_travel 2.0 m is longer than the 2.5 x 2.5 m workspace allows \(at most 1.41 m",
     ):
         riskenv.Scenario(n_robots=1, n_obstacles=0, workspace=(2.5, 2.5))
+
+
+def test_register_takes_a_scenario_or_a_factory_and_refuses_anything_else(monkeypatch):
+    monkeypatch.setattr(scenarios, "_PRESETS", dict(scenarios._PRESETS))  # undone after
+    mine = riskenv.Scenario(name="mine-2r0o", n_robots=2, n_obstacles=0)
+    scenarios.register("mine-2r0o", mine, overwrite=True)
+    assert scenarios.get("mine-2r0o") is mine
+    scenarios.register("mine-made", lambda: mine.replace(name="mine-made"), overwrite=True)
+    assert scenarios.get("mine-made").name == "mine-made"
+    with pytest.raises(
+        TypeError,
+        match=r"register\('bad', …\) needs a Scenario or a function returning one, got str 'paper-3r2o'",
+    ):
+        scenarios.register("bad", "paper-3r2o")
+    assert "bad" not in scenarios.names()
+    scenarios.register("returns-none", lambda: None, overwrite=True)
+    with pytest.raises(
+        ValueError, match="the factory registered as 'returns-none' returned None, not a Scenario"
+    ):
+        scenarios.get("returns-none")

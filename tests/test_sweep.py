@@ -13,8 +13,10 @@ import types
 import numpy as np
 import pytest
 from sweep_policies import (
+    CR,
     GRID,
     GRID_EPISODES,
+    P3,
     ROOT,
     TESTS,
     metrics,
@@ -59,7 +61,7 @@ def test_the_example_sweep_is_the_documented_grid():
     assert dict(grid.policies[1].options) == {"horizon": 12}
     assert grid.alphas == (0.9, 0.95, 0.99) and grid.seeds == tuple(range(7, 27))
     scenarios = [(s.name, s.max_steps) for s in grid.scenarios]
-    assert scenarios == [("paper-3r2o", 300), ("paper-5r4o", 300)]
+    assert scenarios == [("paper-3r2o", 300), ("paper-5r4o[max_steps=300]", 300)]
     assert len(grid.tasks()) == 2 * (3 + 3 + 3 + 1) * 20
 
 
@@ -105,14 +107,14 @@ def test_a_sweep_writes_one_row_per_episode_and_a_summary(one_process):
     assert len(rows) == GRID_EPISODES and not any(r["error"] for r in rows)
     keys = [(r["scenario"], r["policy"], r["alpha"], r["seed"]) for r in rows]
     assert keys[:4] == [
-        ("paper-3r2o", "random", "", "3"), ("paper-3r2o", "random", "", "4"),
-        ("paper-3r2o", "random", "", "5"), ("paper-3r2o", "sweep_policies:Steady[gain=0.5]", "0.9", "3"),
+        (P3, "random", "", "3"), (P3, "random", "", "4"),
+        (P3, "random", "", "5"), (P3, "sweep_policies:Steady[gain=0.5]", "0.9", "3"),
     ]  # fmt: skip
-    assert {r["mpc_solves"] for r in rows if r["scenario"] == "crossing"} == {"10"}
+    assert {r["mpc_solves"] for r in rows if r["scenario"] == CR} == {"10"}
     with open(one_process / "summary.csv", newline="") as f:
         summary = list(csv.DictReader(f))
     assert [(s["scenario"], s["policy"], s["alpha"], s["episodes"]) for s in summary] == [
-        (sc, p, a, "3") for sc in ("paper-3r2o", "crossing")
+        (sc, p, a, "3") for sc in (P3, CR)
         for p, a in (("random", ""), ("sweep_policies:Steady[gain=0.5]", "0.9"),
                      ("sweep_policies:Steady[gain=0.5]", "0.99"))
     ]  # fmt: skip
@@ -152,11 +154,11 @@ def test_report_redraws_the_summary_and_figures_from_the_files(one_process, tmp_
     (out / "episodes.csv").write_bytes((one_process / "episodes.csv").read_bytes())
     done = run_cli("riskenv.report", str(out))
     assert done.returncode == 0, done.stderr
-    assert "| sweep_policies:Steady[gain=0.5] | crossing   | 0.99 |" in done.stdout
+    assert "| sweep_policies:Steady[gain=0.5] | crossing[max_steps=10]   | 0.99 |" in done.stdout
     assert (out / "summary.csv").read_text() == (one_process / "summary.csv").read_text()
     pngs = sorted(p.name for p in out.glob("*.png"))
-    assert pngs == ["comparison_crossing.png", "comparison_paper-3r2o.png",
-                    "tradeoff_crossing.png", "tradeoff_paper-3r2o.png"]  # fmt: skip
+    assert pngs == ["comparison_crossing-max_steps-10-.png", "comparison_paper-3r2o-max_steps-15-.png",
+                    "tradeoff_crossing-max_steps-10-.png", "tradeoff_paper-3r2o-max_steps-15-.png"]  # fmt: skip
     assert all((out / p).read_bytes().startswith(b"\x89PNG") for p in pngs)
     assert run_cli("riskenv.report", str(tmp_path / "empty")).returncode == 2
 
@@ -165,8 +167,11 @@ def test_plot_draws_the_summary_figures_of_every_scenario(tmp_path):
     code, out = run_sweep(tmp_path, GRID.replace("count = 3", "count = 1"), "--plot")
     assert code == 0
     names = {p.name for p in out.glob("*.png")}
-    assert {"tradeoff_crossing.png", "comparison_paper-3r2o.png"} <= names
-    assert "trajectory_sweep_policies-Steady-gain-0.5-_a0.99_crossing_s3.png" in names
+    assert {
+        "tradeoff_crossing-max_steps-10-.png",
+        "comparison_paper-3r2o-max_steps-15-.png",
+    } <= names
+    assert "trajectory_sweep_policies-Steady-gain-0.5-_a0.99_crossing-max_steps-10-_s3.png" in names
 
 
 # ----------------------------------------------------------------------------- faults
