@@ -11,6 +11,7 @@ import importlib.util
 import os
 import shlex
 import sys
+import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
@@ -21,6 +22,7 @@ from riskenv.backends import BACKENDS, VIDEO_HINT, require_imageio
 from riskenv.episodes import check_alpha, check_count
 from riskenv.evaluate import Evaluation, execute
 from riskenv.report import DatasetError, print_failures
+from riskenv.scenario import unknown_fields
 
 
 def _alpha_arg(text: str) -> float:
@@ -42,12 +44,58 @@ def _count_arg(name: str, low: int = 1) -> Callable[[str], int]:
     return parse
 
 
+def _setting_arg(flag: str) -> Callable[[str], tuple[str, Any]]:
+    """A ``KEY=VALUE`` parser for ``flag``: VALUE read as TOML (``0.5``, ``8``, ``true``,
+    ``[12, 12]``, ``"text"``), else taken as a string (``runs/ppo``)."""
+
+    def parse(text: str) -> tuple[str, Any]:
+        key, eq, raw = text.partition("=")
+        key = key.strip()
+        if not eq or not key.isidentifier():
+            raise argparse.ArgumentTypeError(f"{flag} takes KEY=VALUE, got {text!r}")
+        return key, parse_value(raw.strip())
+
+    return parse
+
+
+def parse_value(text: str) -> Any:
+    """``text`` as a TOML value (a list as a tuple), else the string itself."""
+    try:
+        value = tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+    return tuple(value) if isinstance(value, list) else value
+
+
+def _settings(
+    parser: argparse.ArgumentParser, flag: str, pairs: Sequence[tuple[str, Any]] | None
+) -> dict[str, Any]:
+    """The ``KEY=VALUE`` pairs of a repeatable flag as a dict; a key given twice exits 2."""
+    out: dict[str, Any] = {}
+    for key, value in pairs or ():
+        if key in out:
+            parser.error(f"{flag} {key} is given twice ({out[key]!r} and {value!r})")
+        out[key] = value
+    return out
+
+
+def _families_help() -> str:
+    """The scenario families with an example each, for ``--help``."""
+    shown = ", ".join(f"{f} (e.g. {scenarios.example(f)})" for f in scenarios.families())
+    return f"families: {shown}"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``python -m riskenv.evaluate``."""
     script = os.path.basename(sys.argv[0]) if sys.argv else ""
     p = argparse.ArgumentParser(
         prog=script if script == "riskenv-evaluate" else "python -m riskenv.evaluate",
         description="Evaluate policies on riskenv scenarios and print the paper's table.",
+        epilog=(
+            f"Scenarios: presets {', '.join(scenarios.names())}; {_families_help()}. "
+            "Example: --scenario random-8r6o --set sigma_meas=0.5 --policy mpc "
+            "--option horizon=12 --episodes 20"
+        ),
     )
     registered = ", ".join(registry.known()) or "none"
     options: list[tuple[str, dict[str, Any]]] = [
@@ -56,7 +104,14 @@ def build_parser() -> argparse.ArgumentParser:
         ("--alpha", dict(nargs="+", type=_alpha_arg, metavar="A",
             help="risk coefficients in (0, 1), one row each; default 0.95")),
         ("--scenario", dict(metavar="NAME",
-            help=f"presets: {', '.join(scenarios.names())}; default paper-3r2o")),
+            help=f"presets: {', '.join(scenarios.names())}; {_families_help()}; "
+            "default paper-3r2o")),
+        ("--set", dict(action="append", type=_setting_arg("--set"), metavar="FIELD=VALUE",
+            dest="settings", help="set a Scenario field (repeatable), e.g. --set "
+            "sigma_meas=0.5; the scenario is then named by it, paper-3r2o[sigma_meas=0.5]")),
+        ("--option", dict(action="append", type=_setting_arg("--option"), metavar="KEY=VALUE",
+            dest="policy_options", help="a keyword option of the policies that take it "
+            "(repeatable), e.g. --option horizon=12; the row is then mpc[horizon=12]")),
         ("--seed", dict(type=_count_arg("seed", 0), metavar="S",
             help="first seed; default the scenario's (7 for the paper presets)")),
         ("--episodes", dict(type=_count_arg("episodes"), metavar="K",
@@ -112,28 +167,52 @@ def _config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Evalua
     """The run's settings from ``args``; ``parser.error`` (exit 2) naming a bad value."""
     flags = {"--policy": args.policy, "--alpha": args.alpha, "--scenario": args.scenario,
              "--seed": args.seed, "--episodes": args.episodes,
-             "--checkpoint": args.checkpoint}  # fmt: skip
+             "--checkpoint": args.checkpoint, "--option": args.policy_options}  # fmt: skip
     given = [flag for flag, value in flags.items() if value is not None]
     if args.sweep is not None and given:
         parser.error(f"--sweep FILE gives the grid; leave out {', '.join(given)}")
+    overrides = _overrides(parser, args)
+    policy_options = _settings(parser, "--option", args.policy_options)
     try:
         if args.sweep is not None:
             grid: dict[str, Any] = {"sweep": sweeps.load(args.sweep)}
         else:
             options = {} if args.checkpoint is None else {"checkpoint": args.checkpoint}
+            if "checkpoint" in policy_options and options:
+                parser.error("give the checkpoint once: --checkpoint or --option checkpoint=")
+            options.update(policy_options)
             grid = dict(policies=tuple(args.policy or ["mpc"]), alphas=tuple(args.alpha or [0.95]),
                         scenario=args.scenario or "paper-3r2o", seed=args.seed,
                         episodes=args.episodes or 1, options=options)  # fmt: skip
         config = Evaluation(
-            **grid, overrides={} if args.max_steps is None else {"max_steps": args.max_steps},
+            **grid, overrides=overrides,
             workers=args.workers, render=args.render, video=args.video,
             backend=args.backend, address=args.address,
         )  # fmt: skip
         if args.video is not None:
             require_imageio()
-    except (ValueError, ImportError) as err:
+    except (ValueError, TypeError, ImportError) as err:  # a policy's own type check too
         parser.error(str(err))
     return config
+
+
+def _overrides(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dict[str, Any]:
+    """The Scenario fields of ``--set`` and ``--max-steps``; exit 2 naming an unknown or
+    contradictory field."""
+    overrides = _settings(parser, "--set", args.settings)
+    unknown = unknown_fields(overrides, "--set field")
+    if unknown:
+        parser.error(unknown)
+    if "name" in overrides:
+        parser.error("--set name: a scenario's name follows from its settings")
+    if args.max_steps is not None:
+        if "max_steps" in overrides and overrides["max_steps"] != args.max_steps:
+            parser.error(
+                f"--max-steps {args.max_steps} and --set max_steps={overrides['max_steps']} "
+                "disagree; give one"
+            )
+        overrides["max_steps"] = args.max_steps
+    return overrides  # values are checked by the scenario itself, in _config
 
 
 def main(argv: Sequence[str] | None = None) -> int:

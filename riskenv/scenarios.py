@@ -19,6 +19,7 @@ from riskenv.scenario import Scenario, field_names
 
 _PRESETS: dict[str, Callable[[], Scenario]] = {}
 _FAMILIES: dict[str, tuple[re.Pattern[str], Callable[..., Scenario]]] = {}
+_EXAMPLES: dict[str, str] = {}
 
 
 def register(
@@ -49,6 +50,13 @@ def names() -> list[str]:
 def families() -> list[str]:
     """The family patterns, e.g. ``circle-N``."""
     return sorted(_FAMILIES)
+
+
+def example(family: str) -> str:
+    """A name of the family ``family`` (``circle-N``: ``circle-20``)."""
+    if family not in _FAMILIES:
+        raise ValueError(f"unknown family {family!r}; families: {', '.join(families())}")
+    return _EXAMPLES[family]
 
 
 def get(name: str) -> Scenario:
@@ -114,9 +122,12 @@ def _shown(value: Any) -> str:
     return value if isinstance(value, str) else repr(value)
 
 
-def _family(label: str, regex: str) -> Callable[[Callable[..., Scenario]], Callable[..., Scenario]]:
+def _family(
+    label: str, regex: str, example: str
+) -> Callable[[Callable[..., Scenario]], Callable[..., Scenario]]:
     def decorate(factory: Callable[..., Scenario]) -> Callable[..., Scenario]:
         _FAMILIES[label] = (re.compile(regex), factory)
+        _EXAMPLES[label] = example
         return factory
 
     return decorate
@@ -178,7 +189,7 @@ def _steps_for(distance: float, v_max: float = 1.0, dt: float = 0.2) -> int:
     return max(300, math.ceil(3 * distance / (v_max * dt)))
 
 
-@_family("circle-N", r"circle-(\d+)")
+@_family("circle-N", r"circle-(\d+)", "circle-20")
 def circle(n: int) -> Scenario:
     """``n`` robots swap antipodal points on a circle, 0.9 m of arc apart (at least 4 m).
 
@@ -199,7 +210,7 @@ def circle(n: int) -> Scenario:
     )
 
 
-@_family("random-NrMo", r"random-(\d+)r(\d+)o")
+@_family("random-NrMo", r"random-(\d+)r(\d+)o", "random-8r6o")
 def random_scenario(n_robots: int, n_obstacles: int) -> Scenario:
     """Uniformly random starts, goals and obstacles in a square of 10 m² per disc."""
     side = max(10.0, math.sqrt(10.0 * (n_robots + n_obstacles)))
