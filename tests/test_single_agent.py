@@ -81,3 +81,23 @@ def test_a_time_out_truncates():
     env.reset(seed=0)
     ends = [env.step(np.zeros(2, np.float32))[2:4] for _ in range(3)]
     assert ends == [(False, False), (False, False), (False, True)]
+
+
+def test_gymnasium_makes_it_in_a_fresh_interpreter_without_importing_riskenv_first():
+    """Gymnasium >= 1.0 has no plugin entry points (they were removed for 1.0); its own
+    "module:env-id" form imports the module that registers the id."""
+    import subprocess
+    import sys
+
+    script = (
+        "import sys, gymnasium\n"
+        "assert 'riskenv' not in sys.modules\n"
+        "env = gymnasium.make('riskenv:riskenv/SingleRobotNav-v0', scenario='paper-5r4o', ego=1)\n"
+        "obs, info = env.reset(seed=3)\n"
+        "print(type(env.unwrapped).__name__, env.unwrapped.ego, obs.shape)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120, check=False
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["SingleRobotNavEnv", "robot_1", "(30,)"]
