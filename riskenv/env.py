@@ -20,6 +20,7 @@ from riskenv.render import Renderer
 from riskenv.rewards import RewardWeights, reward_terms
 from riskenv.scenario import Scenario, unknown_fields
 from riskenv.simulation import Simulation, StepResult
+from riskenv.state import encode_state, state_space
 from riskenv.world import CollisionEvent
 
 RESET_OPTIONS = ("layout",)
@@ -50,6 +51,11 @@ class RiskNavEnv(ParallelEnv):
     ``agents`` and stays parked as a still disc; all remaining robots are truncated
     after ``max_steps``. Collisions do not end the episode. When no agent is left,
     ``step({})`` returns empty dicts.
+
+    **State** ``state()`` (in ``state_space``) is the global ground truth for a
+    centralised critic, as PettingZoo's MPE provides: every robot's position,
+    velocity, goal and parked flag and every obstacle's true position and velocity
+    (:mod:`riskenv.state`). A policy acts on observations only.
 
     **Ground truth** obstacle states never appear in observations or infos; they go to
     ``env.recorder`` (an :class:`~riskenv.metrics.EpisodeRecorder`), read with
@@ -98,6 +104,7 @@ class RiskNavEnv(ParallelEnv):
         self._action_spaces = {
             a: gymnasium.spaces.Box(-v, v, (2,), np.float32) for a in self.possible_agents
         }
+        self.state_space = state_space(scenario)
         self.simulation = Simulation(scenario)
         self._seed_root: np.random.SeedSequence | None = None
         self._overlays: tuple[Shape, ...] = ()
@@ -207,6 +214,17 @@ class RiskNavEnv(ParallelEnv):
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        """The global state (ground truth, for centralised critics; see
+        :mod:`riskenv.state`): a float32 vector in :attr:`state_space`."""
+        sim = self.simulation
+        if sim.world is None:
+            raise RuntimeError("call reset() before state()")
+        return encode_state(
+            self.scenario, sim.positions, sim.velocities, sim.goals, ~sim.active,
+            sim.world.obstacle_positions(), sim.obstacle_velocities,
+        )  # fmt: skip
 
     def _observations(self, agents: Sequence[str]) -> dict[str, np.ndarray]:
         sim = self.simulation

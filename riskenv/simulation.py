@@ -64,6 +64,11 @@ class Simulation:
         self.recorder.reset(self.positions, truth, self.goals)
 
     @property
+    def obstacle_velocities(self) -> np.ndarray:
+        """(M, 2) the obstacles' true velocities this step (m/s), from their motion model."""
+        return self._obstacle_velocities.copy()
+
+    @property
     def steps(self) -> int:
         """Control steps since reset."""
         return self.world.steps
