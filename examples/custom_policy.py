@@ -1,6 +1,7 @@
 """A third-party controller in ~30 lines, evaluated by riskenv's own harness.
 
-    python -m riskenv.evaluate --policy examples.custom_policy:MyPolicy
+    python examples/custom_policy.py [--episodes 5]    # compares it with rvo and random
+    python -m riskenv.evaluate --policy examples/custom_policy.py:MyPolicy   # from anywhere
 
 A policy is any class with ``reset(env, seed)`` and ``act(observations)``. This one
 drives at its goal and sidesteps: it steers away from any obstacle measurement or
@@ -40,3 +41,26 @@ class MyPolicy:
                     command += push * away / distance
             actions[agent] = np.clip(command, -self.v_max, self.v_max).astype(np.float32)
         return actions
+
+
+if __name__ == "__main__":
+    import argparse
+
+    from riskenv.evaluate import run
+    from riskenv.sweep import PolicyEntry, Sweep
+
+    parser = argparse.ArgumentParser(description="Compare MyPolicy with rvo and random.")
+    parser.add_argument("--episodes", type=int, default=5, help="seeds 7 … 7+K−1; default 5")
+    parser.add_argument("--scenario", default="paper-3r2o", help="a name from riskenv.scenarios")
+    args = parser.parse_args()
+    if args.episodes < 1:
+        parser.error(f"--episodes must be an integer >= 1, got {args.episodes}")
+    mine = PolicyEntry(f"{__file__}:MyPolicy", label="MyPolicy")  # loaded from this file
+    policies = (mine, PolicyEntry("rvo"), PolicyEntry("random"))
+    seeds = tuple(range(7, 7 + args.episodes))
+    try:
+        scenario = riskenv.scenarios.get(args.scenario)
+    except ValueError as err:
+        parser.error(str(err))
+    grid = Sweep(policies, (scenario,), seeds)
+    print(run(sweep=grid).table())

@@ -17,6 +17,11 @@ parser.add_argument("--scenario", default="paper-3r2o", help="a name from risken
 parser.add_argument("--seed", type=int, default=None, help="default: the scenario's seed (7)")
 parser.add_argument("--render", action="store_true", help="show the run in a window")
 args = parser.parse_args()
+if args.render:
+    try:
+        import pygame  # noqa: F401  (the window is drawn with it)
+    except ImportError:
+        parser.error("--render needs pygame: pip install 'riskenv[render]'")
 
 env = riskenv.parallel_env(args.scenario, render_mode="human" if args.render else None)
 v_max, dt = env.scenario.v_max, env.scenario.dt

@@ -21,6 +21,7 @@ from riskenv import sweep as sweeps
 from riskenv.backends import BACKENDS, VIDEO_HINT, require_imageio
 from riskenv.episodes import check_alpha, check_count
 from riskenv.evaluate import Evaluation, execute
+from riskenv.render import display_problem
 from riskenv.report import DatasetError, print_failures
 from riskenv.scenario import unknown_fields
 
@@ -230,6 +231,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.render == "human" and importlib.util.find_spec("pygame") is None:
         parser.error("--render human needs pygame: pip install 'riskenv[render]'")
     config = _config(parser, args)
+    if args.render == "human" and (problem := display_problem()):
+        parser.error(f"--render human needs a screen, but {problem}; record the run with "
+                     "--video FILE instead")  # fmt: skip
     try:
         command = f"{parser.prog} {shlex.join(argv)}".rstrip()
         results = execute(config, args.out, not args.quiet, command, resume=args.resume)

@@ -6,16 +6,23 @@ add its own controller in its ``pyproject.toml``::
     [project.entry-points."riskenv.policies"]
     mine = "my_package.module:MyPolicy"
 
-``load("package.module:ClassName")`` imports any class directly. riskenv never imports
-a controller module by hand.
+``load("package.module:ClassName")`` imports any class directly, and
+``load("path/to/file.py:ClassName")`` loads it from a file (relative to the current
+directory), so a script's policy works from any directory. riskenv never imports a
+controller module by hand.
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib
+import importlib.util
 import inspect
+import sys
 from collections.abc import Callable
 from importlib.metadata import entry_points
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 GROUP = "riskenv.policies"
@@ -80,11 +87,17 @@ def _options(factory: Callable[..., Any]) -> tuple[str, ...] | None:
 
 
 def _import(target: str, spec: str) -> Callable[..., Any]:
-    module_name, _, attr = target.partition(":")
+    module_name, _, attr = target.rpartition(":")
     if not module_name or not attr:
-        raise ValueError(f"policy path {spec!r} must look like 'package.module:ClassName'")
+        raise ValueError(
+            f"policy path {spec!r} must look like 'package.module:ClassName' "
+            "or 'path/to/file.py:ClassName'"
+        )
     try:
-        module = importlib.import_module(module_name)
+        if module_name.endswith(".py"):
+            module = _from_file(Path(module_name), spec)
+        else:
+            module = importlib.import_module(module_name)
     except ImportError as err:
         message = f"cannot import module {module_name!r} for policy {spec!r}: {err}"
         raise ValueError(message) from err
@@ -97,3 +110,25 @@ def _import(target: str, spec: str) -> Callable[..., Any]:
     if not callable(obj):
         raise ValueError(f"policy {spec!r} is not a class or factory, got {obj!r}")
     return obj
+
+
+def _from_file(path: Path, spec: str) -> ModuleType:
+    """The module of the Python file ``path``, loaded once per absolute path (as
+    ``riskenv_policy_file_<hash>`` in ``sys.modules``, so its classes pickle)."""
+    path = path.expanduser().resolve()
+    if not path.is_file():
+        raise ValueError(f"policy file {str(path)!r} does not exist (policy {spec!r})")
+    name = f"riskenv_policy_file_{hashlib.sha1(str(path).encode()).hexdigest()[:12]}"
+    if name in sys.modules:
+        return sys.modules[name]
+    found = importlib.util.spec_from_file_location(name, path)
+    if found is None or found.loader is None:
+        raise ImportError(f"{path} cannot be loaded as a Python module")
+    module = importlib.util.module_from_spec(found)
+    sys.modules[name] = module
+    try:
+        found.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[name]
+        raise
+    return module

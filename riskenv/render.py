@@ -8,7 +8,9 @@ only when a renderer is made, so the simulation never needs it.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import os
+import sys
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,9 +19,23 @@ from riskenv.overlays import Circle, Color, Polyline, Shape
 
 PALETTE: tuple[Color, ...] = (
     (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
-    (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
+    (140, 86, 75), (227, 119, 194), (0, 0, 128), (188, 189, 34), (23, 190, 207),
 )  # fmt: skip
+"""The robots' colours (matplotlib's tab10 with its grey, the obstacles', made navy)."""
 OBSTACLE_COLOR: Color = (150, 150, 150)
+
+
+def display_problem(environ: Mapping[str, str] | None = None) -> str:
+    """Why a ``"human"`` window would show nowhere, or ``""``: SDL's dummy or offscreen
+    driver, or (on Linux and BSD) neither ``DISPLAY`` nor ``WAYLAND_DISPLAY`` set."""
+    env = os.environ if environ is None else environ
+    driver = env.get("SDL_VIDEODRIVER", "")
+    if driver in ("dummy", "offscreen"):
+        return f"SDL_VIDEODRIVER={driver} draws to no screen"
+    unix = not sys.platform.startswith(("win", "darwin", "cygwin"))
+    if unix and not driver and not env.get("DISPLAY") and not env.get("WAYLAND_DISPLAY"):
+        return "there is no display (neither DISPLAY nor WAYLAND_DISPLAY is set)"
+    return ""
 
 
 @dataclass(frozen=True)

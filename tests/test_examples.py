@@ -112,3 +112,73 @@ def test_the_harness_evaluates_the_custom_policy_by_module_path():
     )
     assert done.returncode == 0, done.stderr
     assert "| examples.custom_policy:MyPolicy | paper-3r2o[max_steps=20] |" in done.stdout
+
+
+def test_custom_policy_runs_by_itself_from_anywhere_and_prints_its_comparison(tmp_path):
+    script = str(ROOT / "examples" / "custom_policy.py")
+    done = subprocess.run(
+        [sys.executable, script, "--episodes", "2"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    rows = [line.split("|")[1:6] for line in done.stdout.splitlines()[2:]]
+    assert [[c.strip() for c in r] for r in rows] == [
+        ["MyPolicy", "paper-3r2o", "–", "50%", "2"],
+        ["rvo", "paper-3r2o", "–", "50%", "2"],
+        ["random", "paper-3r2o", "–", "0%", "2"],
+    ]
+
+
+def test_a_policy_file_path_works_from_any_directory(tmp_path):
+    spec = f"{ROOT / 'examples' / 'custom_policy.py'}:MyPolicy"
+    done = subprocess.run(
+        [sys.executable, "-m", "riskenv.evaluate", "--policy", spec, "--max-steps", "5", "--quiet"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert f"| {spec} | paper-3r2o[max_steps=5] |" in done.stdout
+    relative = subprocess.run(
+        [sys.executable, "-m", "riskenv.evaluate", "--policy", "../nowhere.py:X", "--quiet"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert relative.returncode == 2
+    assert f"policy file '{tmp_path.parent / 'nowhere.py'}' does not exist" in relative.stderr
+
+
+def test_go_to_goal_render_without_pygame_names_the_extra():
+    script = (
+        "import runpy, sys\n"
+        "sys.modules['pygame'] = None\n"
+        "sys.argv = ['go_to_goal.py', '--render']\n"
+        "runpy.run_path('examples/go_to_goal.py', run_name='__main__')\n"
+    )
+    done = run("-c", script)
+    assert done.returncode == 2
+    assert "--render needs pygame: pip install 'riskenv[render]'" in done.stderr
+
+
+def test_render_human_without_a_screen_exits_2_saying_why():
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER")}  # fmt: skip
+    done = subprocess.run(
+        [sys.executable, "-m", "riskenv.evaluate", "--policy", "random", "--render", "human"],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert done.returncode == 2
+    assert (
+        "--render human needs a screen, but there is no display (neither DISPLAY nor WAYLAND_DISPLAY is set)"
+        in done.stderr
+    )
+    assert "--video FILE" in done.stderr
+
+
+def test_display_problem_names_the_cause():
+    from riskenv.render import display_problem
+
+    assert (
+        display_problem({"SDL_VIDEODRIVER": "dummy", "DISPLAY": ":0"})
+        == "SDL_VIDEODRIVER=dummy draws to no screen"
+    )
+    assert display_problem({"DISPLAY": ":0"}) == ""
+    assert display_problem({"WAYLAND_DISPLAY": "wayland-0"}) == ""
