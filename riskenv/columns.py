@@ -49,6 +49,7 @@ class Column:
     low: the lower bound of its domain (figures clip intervals to it).
     since: the episodes.csv layout version that added it (1: the first).
     figure: whether the trade-off and comparison figures draw a panel of it.
+    empty: why such a panel can have nothing to draw, written in it when it has not.
     """
 
     key: str
@@ -60,6 +61,7 @@ class Column:
     low: float = 0.0
     since: int = 1
     figure: bool = False
+    empty: str = "no episode has a value"
 
     def __post_init__(self) -> None:
         if not self.key.isidentifier():
@@ -95,11 +97,13 @@ def _metric(name: str) -> Reader:
 COLUMNS: tuple[Column, ...] = (
     Column("time_to_finish_s", "Time to finish (s)", 2, MEASURE, _metric("time_to_finish_s"),
            "simulated time at which the last robot arrived (s); empty unless all did",
-           figure=True),
+           figure=True, empty="no episode had every robot arrive"),
     Column("min_d_rr_m", "Min d(R,R) (m)", 3, MEASURE, _metric("min_d_rr_m"),
-           "smallest robot–robot centre distance (m)", figure=True),
+           "smallest robot–robot centre distance (m)", figure=True,
+           empty="fewer than two robots"),
     Column("min_d_ro_m", "Min d(R,O) (m)", 3, MEASURE, _metric("min_d_ro_m"),
-           "smallest robot–obstacle centre distance (m)", figure=True),
+           "smallest robot–obstacle centre distance (m)", figure=True,
+           empty="no obstacles in the scenario"),
     Column("mean_solve_ms", "Mean solve (ms)", 2, MEASURE, _solve_ms(np.mean),
            "mean of the policy's solve_times_s statistic (ms); empty if it reports none"),
     Column("p95_solve_ms", "P95 solve (ms)", 2, MEASURE,

@@ -17,6 +17,9 @@ import numpy as np
 
 from riskenv.world import CollisionEvent
 
+COLLISION_KINDS: tuple[str, ...] = ("robot", "obstacle", "wall")
+"""The kinds of the other party of a contact, as coded in ``trajectory()["collisions"]``."""
+
 
 def min_pair_distance(points: np.ndarray) -> float:
     """Smallest distance between two of ``points`` (k, 2), k >= 2."""
@@ -140,11 +143,15 @@ class EpisodeRecorder:
 
     def trajectory(self) -> dict[str, np.ndarray]:
         """Arrays for saving and plotting: time (T+1,), robots (T+1, n, 2),
-        obstacles (T+1, m, 2), goals (n, 2), arrival_time (n,), and manoeuvres
-        (T+1, m) uint8: row t holds the bit flags (:data:`riskenv.obstacles.MANOEUVRES`)
-        of what broke obstacle j's constant velocity in the step that ended at time[t]
-        (row 0 is zero). Ground truth, for evaluation only."""
+        obstacles (T+1, m, 2), goals (n, 2), arrival_time (n,), manoeuvres (T+1, m)
+        uint8: row t holds the bit flags (:data:`riskenv.obstacles.MANOEUVRES`) of what
+        broke obstacle j's constant velocity in the step that ended at time[t] (row 0 is
+        zero), and collisions (k, 4), one row per contact event: time (s), robot, kind of
+        the other party (:data:`COLLISION_KINDS` index: 0 robot, 1 obstacle, 2 wall), its
+        index (-1: wall). Ground truth, for evaluation only."""
         robots = np.stack(self._robots)
+        events = [(e.time, e.robot, COLLISION_KINDS.index(e.other_kind), e.other)
+                  for e in self.events]  # fmt: skip
         return {
             "time": np.round(np.arange(len(robots)) * self.dt, 9),
             "robots": robots,
@@ -152,4 +159,5 @@ class EpisodeRecorder:
             "goals": self.goals.copy(),
             "arrival_time": self._arrival.copy(),
             "manoeuvres": np.stack(self._manoeuvres),
+            "collisions": np.asarray(events, dtype=float).reshape(-1, 4),
         }

@@ -40,7 +40,9 @@ file):
     is rewritten in grid order, one row per (policy, α, scenario, seed), the last.
 ``trajectories/<policy>_a<alpha>_<scenario>_s<seed>.npz``
     The ground truth of each episode: ``time (T+1,)``, ``robots (T+1, n, 2)``,
-    ``obstacles (T+1, m, 2)``, ``goals (n, 2)``, ``arrival_time (n,)`` and ``discs
+    ``obstacles (T+1, m, 2)``, ``goals (n, 2)``, ``arrival_time (n,)``, ``collisions
+    (k, 4)`` (time, robot, kind 0 robot / 1 obstacle / 2 wall, other; see
+    :meth:`riskenv.metrics.EpisodeRecorder.trajectory`) and ``discs
     (k, 3)``, the centre and radius of each disc the policy offered at the start (m).
     ``<alpha>`` is ``none`` for a policy without α; characters other than letters,
     digits, ``.``, ``_`` and ``-`` in the policy name become ``-``.

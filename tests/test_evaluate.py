@@ -375,7 +375,8 @@ def test_cli_out_writes_results_episodes_and_trajectories(tmp_path, capsys):
     ]  # fmt: skip
     with np.load(tmp_path / "trajectories" / files[2]) as npz:
         assert set(npz.files) == {
-            "time", "robots", "obstacles", "goals", "arrival_time", "manoeuvres", "discs",
+            "time", "robots", "obstacles", "goals", "arrival_time", "manoeuvres",
+            "collisions", "discs",
         }  # fmt: skip
         assert npz["manoeuvres"].shape == (31, 2) and npz["manoeuvres"].dtype == np.uint8
         assert npz["robots"].shape == (31, 3, 2) and npz["obstacles"].shape == (31, 2, 2)
