@@ -30,6 +30,7 @@ from riskenv.checks import is_integer, is_number
 from riskenv.env import RiskNavEnv
 from riskenv.overlays import Shape
 from riskenv.policy import Predictions, obstacle_predictions, overlays, statistics
+from riskenv.render import caption, title_card
 from riskenv.scenario import Scenario
 
 NUMERIC_COLUMNS: tuple[str, ...] = columns.KEYS
@@ -207,7 +208,11 @@ def _closed_loop(
     policy.reset(env, task.seed)
     frames = task.render_mode == "rgb_array" and on_frame is not None
     if frames:
-        on_frame(env.render())
+        first = env.render()
+        card = title_card(first.shape, title_lines(task))
+        for _ in range(env.metadata["render_fps"]):  # one second between episodes
+            on_frame(card)
+        on_frame(_captioned(first, task, env))
     start: tuple[Shape, ...] | None = None
     while env.agents:
         # The env returns observations for the agents that just finished too (PettingZoo);
@@ -221,8 +226,27 @@ def _closed_loop(
             env.set_overlays(overlays(policy))
         obs, *_ = env.step(actions)
         if frames:
-            on_frame(env.render())
+            on_frame(_captioned(env.render(), task, env))
     return start or ()
+
+
+def title_lines(task: EpisodeTask) -> list[str]:
+    """The title card of an episode in a video: the row, then scenario and seed."""
+    alpha = "" if task.alpha is None else f", α {task.alpha:g}"
+    return [f"{task.name}{alpha}", f"{task.scenario.name}, seed {task.seed}"]
+
+
+def frame_caption(task: EpisodeTask, time_s: float, collisions: int) -> str:
+    """``mpc · α 0.95 · seed 7 · t 3.2 s · 1 collision``: what every video frame says."""
+    alpha = "" if task.alpha is None else f" · α {task.alpha:g}"
+    plural = "" if collisions == 1 else "s"
+    return (
+        f"{task.name}{alpha} · seed {task.seed} · t {time_s:.1f} s · {collisions} collision{plural}"
+    )
+
+
+def _captioned(image: np.ndarray, task: EpisodeTask, env: RiskNavEnv) -> np.ndarray:
+    return caption(image, frame_caption(task, env.simulation.world.time, len(env.recorder.events)))
 
 
 def _record(task: EpisodeTask, env: RiskNavEnv, policy: Any) -> EpisodeRecord:

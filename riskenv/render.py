@@ -148,3 +148,50 @@ class Renderer:
         if self.window is not None:
             self.pygame.display.quit()
             self.window = None
+
+
+# ------------------------------------------------------------------ video captions
+
+CAPTION_PX = 22
+"""Height of the caption's letters on a video frame (pixels)."""
+
+
+def _text_surface(pg, lines: Sequence[str], size: int, width: int):
+    """Each line rendered black, shrunk to ``width`` pixels if longer: never cut off."""
+    if not pg.font.get_init():
+        pg.font.init()
+    font = pg.font.Font(None, size)
+    out = []
+    for line in lines:
+        rendered = font.render(line, True, (0, 0, 0))
+        if rendered.get_width() > width:
+            height = max(1, round(rendered.get_height() * width / rendered.get_width()))
+            rendered = pg.transform.smoothscale(rendered, (width, height))
+        out.append(rendered)
+    return out
+
+
+def caption(image: np.ndarray, text: str) -> np.ndarray:
+    """``image`` (H, W, 3) uint8 with ``text`` on a white band along its top edge."""
+    pg = _pygame()
+    surface = pg.surfarray.make_surface(np.ascontiguousarray(np.transpose(image, (1, 0, 2))))
+    (rendered,) = _text_surface(pg, [text], CAPTION_PX, surface.get_width() - 12)
+    band = pg.Rect(0, 0, surface.get_width(), rendered.get_height() + 8)
+    surface.fill((255, 255, 255), band)
+    pg.draw.line(surface, (0, 0, 0), band.bottomleft, band.bottomright, 1)
+    surface.blit(rendered, (6, 4))
+    return np.transpose(pg.surfarray.array3d(surface), (1, 0, 2)).copy()
+
+
+def title_card(shape: tuple[int, ...], lines: Sequence[str]) -> np.ndarray:
+    """A white (H, W, 3) uint8 frame with ``lines`` centred: the card between episodes."""
+    pg = _pygame()
+    height, width = shape[:2]
+    surface = pg.Surface((width, height))
+    surface.fill((255, 255, 255))
+    rendered = _text_surface(pg, lines, 2 * CAPTION_PX, width - 24)
+    y = (height - sum(r.get_height() + 10 for r in rendered)) // 2
+    for r in rendered:
+        surface.blit(r, ((width - r.get_width()) // 2, y))
+        y += r.get_height() + 10
+    return np.transpose(pg.surfarray.array3d(surface), (1, 0, 2)).copy()

@@ -235,8 +235,28 @@ def test_video_streams_every_frame_to_imageio(monkeypatch, tmp_path):
     run(policies=["random"], episodes=2, overrides={"max_steps": 4}, video=tmp_path / "run.mp4")
     (writer,) = writers
     assert writer.path == str(tmp_path / "run.mp4") and writer.fps == 5 and writer.closed
-    assert len(writer.frames) == 2 * 5  # both episodes, reset + 4 steps each
+    assert len(writer.frames) == 2 * (5 + 5)  # each episode: a 1 s title card, reset + 4 steps
     assert writer.frames[0].shape == (640, 640, 3) and writer.frames[0].dtype == np.uint8
+    frames = writer.frames
+    assert all(np.array_equal(frames[0], f) for f in frames[:5])  # the title card
+    assert (
+        not np.array_equal(frames[4], frames[5]) and np.array_equal(frames[0], frames[10]) is False
+    )
+    assert (frames[0] == 255).mean() > 0.9  # white, with the row's name
+    band = slice(0, 24)
+    assert not np.array_equal(frames[5][band], frames[6][band])  # the caption's time moved on
+    assert frames[5][band].min() == 0 and (frames[5][band] == 255).mean() > 0.5  # black on white
+
+
+def test_every_video_frame_names_the_episode_and_its_state():
+    from riskenv.episodes import EpisodeTask, frame_caption, title_lines
+
+    task = EpisodeTask("mpc", 0.95, riskenv.scenarios.get("paper-3r2o"), 7)
+    assert frame_caption(task, 3.2, 1) == "mpc · α 0.95 · seed 7 · t 3.2 s · 1 collision"
+    assert frame_caption(task, 0.0, 0) == "mpc · α 0.95 · seed 7 · t 0.0 s · 0 collisions"
+    assert title_lines(task) == ["mpc, α 0.95", "paper-3r2o, seed 7"]
+    no_alpha = EpisodeTask("rvo", None, task.scenario, 8, label="orca")
+    assert frame_caption(no_alpha, 1.0, 2) == "orca · seed 8 · t 1.0 s · 2 collisions"
 
 
 def test_bad_settings_raise_value_errors_naming_the_value():
