@@ -68,6 +68,10 @@ class Column:
             raise ValueError(f"a column key must be an identifier, got {self.key!r}")
         if self.kind not in KINDS:
             raise ValueError(f"column kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
+        if not (isinstance(self.decimals, int) and 0 <= self.decimals <= 6):
+            raise ValueError(f"column decimals must be an integer in 0 … 6, got {self.decimals!r}")
+        if not callable(self.read):
+            raise ValueError(f"column {self.key!r} needs a reader, got {self.read!r}")
 
 
 def statistic(name: str, default: float = 0.0) -> Reader:

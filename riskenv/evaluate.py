@@ -66,7 +66,9 @@ class Evaluation:
         an option that none of the policies takes raises, and each policy given
         options is built once here, so that a bad value (a missing checkpoint) fails
         before any episode runs.
-    overrides: Scenario fields to replace, e.g. ``{"max_steps": 30}`` for a short run.
+    overrides: Scenario fields to replace, e.g. ``{"max_steps": 30}`` for a short run;
+        the scenario is then named by them, ``paper-3r2o[max_steps=30]``
+        (:func:`riskenv.scenarios.overridden`).
     workers: processes running episodes in parallel (spawned, so results do not
         depend on the parent's state); ``None`` or 1 runs them in this process (a
         script with ``workers > 1`` needs the ``if __name__ == "__main__":`` guard);

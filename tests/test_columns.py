@@ -155,5 +155,9 @@ def test_an_episodes_csv_of_the_first_layout_reports_and_resumes(tmp_path, capsy
 def test_a_malformed_column_is_refused():
     with pytest.raises(ValueError, match="column kind must be one of count, measure, got 'rate'"):
         columns.Column("x", "X", 1, "rate", columns.statistic("x"), "x")
+    with pytest.raises(ValueError, match="column decimals must be an integer in 0 … 6, got -1"):
+        columns.Column("x", "X", -1, "count", columns.statistic("x"), "x")
+    with pytest.raises(ValueError, match="a column key must be an identifier, got 'a b'"):
+        columns.Column("a b", "X", 1, "count", columns.statistic("x"), "x")
     with pytest.raises(KeyError, match="no column 'nope'; the columns are time_to_finish_s"):
         columns.column("nope")
