@@ -154,7 +154,10 @@ def recorded_names(directory: Path, grid: Sweep) -> Sweep:
     (a run older still) when there is no such file and ``episodes.csv`` holds episodes
     of that name."""
     path = directory / SCENARIOS_FILE
-    earlier = json.loads(path.read_text()) if path.is_file() else None
+    try:
+        earlier = json.loads(path.read_text()) if path.is_file() else None
+    except (OSError, ValueError) as err:
+        raise DatasetError(f"{path} cannot be read: {err}") from None
     if earlier is None:
         log = directory / "episodes.csv"
         rows = read_episode_rows(log) if log.is_file() and log.stat().st_size else []

@@ -47,3 +47,11 @@ def test_the_torchrl_snippet_runs_as_written():
     rollout = scope["rollout"]
     assert rollout["robot", "observation"].shape[1:] == (3, 18)
     assert rollout["state"].shape[1:] == (29,)
+
+
+def test_the_results_snippet_runs_and_its_repr_is_as_shown():
+    (snippet,) = [b for b in blocks(README, "python") if "results = run(" in b]
+    scope: dict = {}
+    exec(compile(snippet, "README.md", "exec"), scope)
+    shown = re.search(r"results\s+# (<Results: [^>]*>)", snippet).group(1)
+    assert repr(scope["results"]).splitlines()[0] == shown
