@@ -166,3 +166,12 @@ def test_resume_of_a_run_without_scenarios_json_goes_on_and_writes_it(tmp_path):
     assert run_sweep(tmp_path, policy_grid("random", "[3, 4]", steps=9), "--resume")[0] == 0
     assert (tmp_path / "out" / report.SCENARIOS_FILE).is_file()
     assert [r["seed"] for r in read_rows(tmp_path / "out")] == ["3", "4"]
+
+
+def test_resume_with_an_unreadable_scenarios_json_exits_2_naming_it(tmp_path, capsys):
+    assert run_sweep(tmp_path, policy_grid("random", "[3]"))[0] == 0
+    (tmp_path / "out" / report.SCENARIOS_FILE).write_text("{not json")
+    with pytest.raises(SystemExit) as exit_:
+        run_sweep(tmp_path, policy_grid("random", "[3, 4]"), "--resume")
+    assert exit_.value.code == 2
+    assert f"{tmp_path / 'out' / report.SCENARIOS_FILE} cannot be read" in capsys.readouterr().err
