@@ -2,18 +2,20 @@
 
 from controllers.belief import BeliefConfig, ObstacleBelief
 from controllers.cost import CostWeights, PlanningProblem, cost, cost_and_gradient, rollout
-from controllers.mpc import MPCConfig, RiskBoundedMPC
+from controllers.mpc import SOLVERS, MPCConfig, RiskBoundedMPC, SolveResult, solve
 from controllers.risk import B_OBS, B_RR, kappa, r_rr, r_safe, sigma_max
 
 __all__ = [
     "B_OBS",
     "B_RR",
+    "SOLVERS",
     "BeliefConfig",
     "CostWeights",
     "MPCConfig",
     "ObstacleBelief",
     "PlanningProblem",
     "RiskBoundedMPC",
+    "SolveResult",
     "cost",
     "cost_and_gradient",
     "kappa",
@@ -21,4 +23,5 @@ __all__ = [
     "r_safe",
     "rollout",
     "sigma_max",
+    "solve",
 ]

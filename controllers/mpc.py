@@ -1,10 +1,11 @@
-"""The risk-bounded MPC (paper §3.5): per robot, L-BFGS-B over N velocity commands.
+"""The risk-bounded MPC (paper §3.5): per robot, a bounded solve over N velocity commands.
 
 Each control cycle the robots plan in a fixed order (``robot_0`` first). Robot i
 updates its own Kalman belief with its own measurements, predicts the obstacles over
 the horizon, inflates each one to R_safe = R_robot + R_obs + b_obs + κ(α)·σ_max, and
-minimises the cost of :mod:`controllers.cost` under the box bounds, warm-started from
-its previous plan shifted one step. The other robots are deterministic moving discs:
+minimises the cost of :mod:`controllers.cost` under the box bounds with
+:func:`controllers.solver.solve` (re-exported here), warm-started from its previous plan
+shifted one step. The other robots are deterministic moving discs:
 plans made earlier this cycle, else their last plans shifted, else constant-velocity
 extrapolation of what the robot observes (a parked robot stays put).
 """
@@ -19,18 +20,19 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
 from threadpoolctl import ThreadpoolController
 
 from controllers.belief import BeliefConfig, ObstacleBelief
 from controllers.cost import CostWeights, PlanningProblem, cost_and_gradient, rollout
 from controllers.risk import B_OBS, ellipse_inflation, kappa, r_rr, r_safe
+from controllers.solver import DEFAULT_SOLVER, SOLVERS, SolveResult, solve
 from riskenv import Circle, Polyline
 from riskenv.checks import is_integer, is_number
 from riskenv.policy import configure
 from riskenv.render import PALETTE
 
 INFLATIONS = ("risk", "ellipse", "mean")
+__all__ = ["INFLATIONS", "SOLVERS", "MPCConfig", "RiskBoundedMPC", "SolveResult", "solve"]
 
 _BLAS = ThreadpoolController()
 """L-BFGS-B's small dense products run many times slower on multi-threaded OpenBLAS
@@ -44,7 +46,8 @@ class MPCConfig:
     Attributes:
         alpha: risk coefficient α ∈ (0, 1) of κ(α) (paper §3.4).
         horizon: N, planning steps of Δt (1.6 s at the paper's Δt).
-        max_iterations: L-BFGS-B iteration cap per solve (paper §3.5).
+        max_iterations: the solver's iteration cap per solve (paper §3.5: 18 L-BFGS-B
+            iterations).
         inflation: ``"risk"`` adds κ(α)·σ_max to R_safe (the paper); ``"ellipse"`` keeps
             the robot outside the α-confidence ellipse of the full covariance grown by
             the radii (:func:`controllers.risk.ellipse_inflation`); ``"mean"`` plans
@@ -52,6 +55,9 @@ class MPCConfig:
             deterministic MPC).
         wall_margin: extra clearance (m) the cost keeps between a robot and the walls.
         weights: cost weights; belief: the Kalman filters' noise choices.
+        solver: one of ``SOLVERS`` (:mod:`controllers.solver`): ``"newton"``, the
+            compiled projected Newton (the default: the faster at equal cost,
+            ``benchmarks/bench_solver.py``), or ``"scipy"``, the paper's L-BFGS-B.
     """
 
     alpha: float = 0.95
@@ -61,6 +67,7 @@ class MPCConfig:
     wall_margin: float = 0.05
     weights: CostWeights = field(default_factory=CostWeights)
     belief: BeliefConfig = field(default_factory=BeliefConfig)
+    solver: str = DEFAULT_SOLVER
 
     def __post_init__(self) -> None:
         kappa(self.alpha)  # raises "alpha must lie in (0, 1), got …"
@@ -71,6 +78,8 @@ class MPCConfig:
             object.__setattr__(self, key, int(value))
         if self.inflation not in INFLATIONS:
             raise ValueError(f"MPC inflation must be one of {INFLATIONS}, got {self.inflation!r}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"MPC solver must be one of {SOLVERS}, got {self.solver!r}")
         margin = self.wall_margin
         if not (is_number(margin) and margin >= 0):
             raise ValueError(f"MPC wall_margin must be a number >= 0, got {margin!r}")
@@ -81,8 +90,8 @@ class MPCConfig:
 
 @functools.cache
 def _warm_up() -> None:
-    """Load (or compile) the numba cost kernel once per process, before any solve is
-    timed, so that the first solve's wall time is the solve's."""
+    """Load (or compile) the numba cost kernel and the compiled solver once per process,
+    before any solve is timed, so that the first solve's wall time is the solve's."""
     n = MPCConfig().horizon
     problem = PlanningProblem(
         position=np.zeros(2), goal=np.ones(2), last_command=np.zeros(2), dt=0.1,
@@ -90,6 +99,7 @@ def _warm_up() -> None:
         r_rr=0.5, lower=np.full(2, -1.0), upper=np.full(2, 1.0),
     )  # fmt: skip
     cost_and_gradient(np.zeros(2 * n), problem)
+    solve(problem, CostWeights(), np.zeros((n, 2)), v_max=1.0, solver="newton")
 
 
 def _inflation(kind: str, alpha: float, radii: dict[str, float]) -> Any:
@@ -100,16 +110,6 @@ def _inflation(kind: str, alpha: float, radii: dict[str, float]) -> Any:
         return functools.partial(ellipse_inflation, alpha=alpha, **radii)
     base = radii["robot_radius"] + radii["obstacle_radius"] + B_OBS  # "mean": no κ(α)·σ term
     return lambda covs: (np.full(covs.shape[:-2], base), None)
-
-
-def _outcome(result: Any, ok: bool) -> str:
-    """How one solve ended: ``"failed"`` (an error or a non-finite result), else
-    scipy's status: ``"converged"``, ``"iteration cap"`` (the paper's real-time budget,
-    not a failure) or ``"stalled"`` (the line search could not improve; the finite
-    point is used)."""
-    if not ok:
-        return "failed"
-    return {0: "converged", 1: "iteration cap"}.get(int(result.status), "stalled")
 
 
 class RiskBoundedMPC:
@@ -145,7 +145,6 @@ class RiskBoundedMPC:
         inset = sc.robot_radius + cfg.wall_margin
         self._lower = np.full(2, inset)
         self._upper = np.asarray(sc.workspace, dtype=float) - inset
-        self._bounds = [(-sc.v_max, sc.v_max)] * (2 * cfg.horizon)
         n = sc.n_robots
         self._beliefs = [ObstacleBelief.from_scenario(sc, cfg.belief) for _ in range(n)]
         self._plans = np.zeros((n, cfg.horizon, 2))  # commands u_0 … u_{N-1}
@@ -153,6 +152,7 @@ class RiskBoundedMPC:
         self._last = np.zeros((n, 2))
         self._solve_times: list[float] = []
         self._iterations: list[int] = []
+        self._evaluations: list[int] = []
         self._outcomes: list[str] = []
         self._failures = 0
         self._drawn: tuple = ()
@@ -241,39 +241,34 @@ class RiskBoundedMPC:
         return dataclasses.replace(w, goal=w.goal * scale, terminal=w.terminal * scale)
 
     def _solve(self, i: int, problem: PlanningProblem) -> np.ndarray:
-        """Minimise from the warm start; on failure fall back and count it."""
-        n_steps = self.config.horizon
+        """Minimise from the warm start with :func:`controllers.solver.solve`; on failure
+        fall back to the shifted plan (or stop, if that is not finite) and count it."""
         shifted = np.vstack([self._plans[i][1:], self._plans[i][-1:]])
-        start = time.perf_counter()
-        try:
-            result = minimize(
-                cost_and_gradient,
-                shifted.ravel(),
-                args=(problem, self._weights(problem)),
-                jac=True,
-                method="L-BFGS-B",
-                bounds=self._bounds,
-                options={"maxiter": self.config.max_iterations},
-            )
-            ok = bool(np.all(np.isfinite(result.x)) and np.isfinite(result.fun))
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
-            result, ok = None, False
+        if not np.all(np.isfinite(shifted)):
+            shifted = np.zeros_like(shifted)
+        cfg, start = self.config, time.perf_counter()
+        result = solve(
+            problem, self._weights(problem), shifted, v_max=self._scenario.v_max,
+            solver=cfg.solver, max_iterations=cfg.max_iterations,
+        )  # fmt: skip
         self._solve_times.append(time.perf_counter() - start)
-        self._iterations.append(int(result.nit) if result is not None else 0)
-        self._outcomes.append(_outcome(result, ok))
-        if ok:
-            return result.x.reshape(n_steps, 2)
+        self._iterations.append(result.iterations)
+        self._evaluations.append(result.evaluations)
+        self._outcomes.append(result.outcome)
+        if result.outcome != "failed":
+            return result.commands
         self._failures += 1
-        return shifted if np.all(np.isfinite(shifted)) else np.zeros((n_steps, 2))
+        return shifted
 
     # ------------------------------------------------------------------- reporting
 
     def statistics(self) -> dict[str, Any]:
-        """Per solve: wall time (s), iterations and outcome (see :func:`_outcome`); and
-        the number of solver failures."""
+        """Per solve: wall time (s), iterations, evaluations and outcome (see
+        :class:`controllers.solver.SolveResult`); and the number of solver failures."""
         return {
             "solve_times_s": list(self._solve_times),
             "iterations": list(self._iterations),
+            "evaluations": list(self._evaluations),
             "solve_outcomes": list(self._outcomes),
             "solver_failures": self._failures,
         }
