@@ -1,39 +1,44 @@
-"""MPC speed: per-robot solve time and iterations, and team planning time per cycle.
+"""MPC speed, both solvers side by side: per-robot solve time, team cycle, where a cycle goes.
 
-    python benchmarks/bench_mpc.py [--seed 7] [--out benchmarks/results/bench_mpc.json]
+    python benchmarks/bench_mpc.py [--seed 7] [--repeats 3] [--team-steps 50]
+        [--out benchmarks/results/bench_mpc.json]
 
-Runs one closed-loop episode per (paper preset, α) and one on random-20r20o (team
-planning for 20 robots among 20 obstacles), with BLAS pinned to one thread
-(multi-threaded OpenBLAS slows these small solves many times over). Targets on a
-2-core machine: paper-3r2o mean <= 0.75 ms and P95 <= 2 ms per solve; paper-5r4o mean
-<= 1 ms; 20 robots well inside the 200 ms cycle.
+One closed-loop episode per (paper preset, α) and one of ``--team-steps`` cycles on
+random-50r50o (50 robots among 50 obstacles), each once per solver in alternation,
+``--repeats`` times; a row keeps each solver's repeat with the lowest mean (the machine
+is shared), so the ratio compares the two within one run. BLAS is pinned to one
+thread. Targets (issue 15): paper-3r2o mean <= 0.25 ms and P95 <= 0.5 ms per solve,
+paper-5r4o mean <= 0.35 ms, random-50r50o team cycle <= 50 ms mean. Then the
+breakdown of the team cycle of random-50r50o with the default solver: belief update
+and prediction, inflation, predicting the others, building the problem, the solve,
+and the rest (decoding observations, the rollout, the BLAS limit).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import time
+from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+import controllers.mpc as mpc
 import riskenv
-from controllers import RiskBoundedMPC
+from controllers import ObstacleBelief, PlanningProblem, RiskBoundedMPC
 from riskenv.results import machine_meta, write_json
 
-CASES = [
-    (name, alpha)
-    for name in ("paper-3r2o", "paper-5r2o", "paper-5r4o")
-    for alpha in (0.90, 0.95, 0.99)
-]
-TEAM = "random-20r20o"
+CASES = [(n, a) for n in ("paper-3r2o", "paper-5r2o", "paper-5r4o") for a in (0.90, 0.95, 0.99)]
+TEAM = "random-50r50o"
 
 
-def episode(name: str, alpha: float, seed: int, max_steps: int | None = None) -> dict:
-    """One closed-loop episode; solve statistics and the time per control cycle."""
-    env = riskenv.parallel_env(name, **({"max_steps": max_steps} if max_steps else {}))
-    policy = RiskBoundedMPC(alpha=alpha)
+def episode(name: str, alpha: float, seed: int, solver: str, steps: int | None) -> dict:
+    """One closed-loop episode (at most ``steps`` cycles): solve statistics, cycle times."""
+    env = riskenv.parallel_env(name, **({"max_steps": steps} if steps else {}))
+    policy = RiskBoundedMPC(alpha=alpha, solver=solver)
     obs, _ = env.reset(seed=seed)
     policy.reset(env, seed)
     cycles = []
@@ -43,57 +48,130 @@ def episode(name: str, alpha: float, seed: int, max_steps: int | None = None) ->
         cycles.append(time.perf_counter() - start)
         obs, *_ = env.step(actions)
     stats = policy.statistics()
-    solves = 1e3 * np.array(stats["solve_times_s"])
-    cycle = 1e3 * np.array(cycles)
+    solves, cycle = 1e3 * np.array(stats["solve_times_s"]), 1e3 * np.array(cycles)
     return {
-        "scenario": name,
-        "alpha": alpha,
-        "robots": env.scenario.n_robots,
-        "obstacles": env.scenario.n_obstacles,
         "solves": int(solves.size),
         "mean_solve_ms": float(solves.mean()),
         "p95_solve_ms": float(np.percentile(solves, 95)),
         "mean_iterations": float(np.mean(stats["iterations"])),
+        "mean_evaluations": float(np.mean(stats["evaluations"])),
         "mean_cycle_ms": float(cycle.mean()),
-        "max_cycle_ms": float(cycle.max()),
+        "p95_cycle_ms": float(np.percentile(cycle, 95)),
         "success": bool(env.episode_metrics().success),
     }
+
+
+def side_by_side(name: str, alpha: float, seed: int, steps: int | None, repeats: int) -> dict:
+    """Both solvers, alternating, ``repeats`` times; each solver's best repeat."""
+    best: dict[str, dict] = {}
+    for _ in range(repeats):
+        for solver in mpc.SOLVERS:
+            row = episode(name, alpha, seed, solver, steps)
+            if solver not in best or row["mean_solve_ms"] < best[solver]["mean_solve_ms"]:
+                best[solver] = row
+    return {"scenario": name, "alpha": alpha, **best}
+
+
+@contextlib.contextmanager
+def timed(owner: object, attribute: str, totals: dict[str, float], label: str):
+    """Add the wall time of every call of ``owner.attribute`` to ``totals[label]``."""
+    real = getattr(owner, attribute)
+
+    @functools.wraps(real)
+    def wrapper(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return real(*args, **kwargs)
+        finally:
+            totals[label] += time.perf_counter() - start
+
+    setattr(owner, attribute, wrapper)
+    try:
+        yield
+    finally:
+        setattr(owner, attribute, real)
+
+
+def breakdown(seed: int, steps: int) -> dict[str, float]:
+    """ms per team cycle of random-50r50o spent in each part (default solver)."""
+    env = riskenv.parallel_env(TEAM, max_steps=steps)
+    policy = RiskBoundedMPC()
+    obs, _ = env.reset(seed=seed)
+    policy.reset(env, seed)
+    totals: dict[str, float] = defaultdict(float)
+    parts = [
+        (ObstacleBelief, "update", "belief update (filterpy)"),
+        (ObstacleBelief, "predict", "belief prediction over N"),
+        (policy, "_inflate", "inflation (R_safe)"),
+        (RiskBoundedMPC, "_others", "predicting the others"),
+        (PlanningProblem, "__post_init__", "building the problem"),
+        (mpc, "solve", "solve"),
+    ]
+    cycles = 0
+    with contextlib.ExitStack() as stack:
+        for owner, attribute, label in parts:
+            stack.enter_context(timed(owner, attribute, totals, label))
+        while env.agents:
+            start = time.perf_counter()
+            actions = policy.act({a: obs[a] for a in env.agents})
+            totals["cycle"] += time.perf_counter() - start
+            cycles += 1
+            obs, *_ = env.step(actions)
+    out = {label: 1e3 * totals[label] / cycles for *_, label in parts}
+    out["rest"] = 1e3 * totals["cycle"] / cycles - sum(out.values())
+    out["cycle"] = 1e3 * totals["cycle"] / cycles
+    return out
+
+
+def print_row(row: dict) -> None:
+    new, ref = row["newton"], row["scipy"]
+    print(
+        f"{row['scenario']:<15}{row['alpha']:>5.2f}{new['solves']:>7}"
+        f"{new['mean_solve_ms']:>8.3f}{new['p95_solve_ms']:>8.3f}{new['mean_iterations']:>6.1f}"
+        f"{ref['mean_solve_ms']:>8.3f}{ref['p95_solve_ms']:>8.3f}{ref['mean_iterations']:>6.1f}"
+        f"{ref['mean_solve_ms'] / new['mean_solve_ms']:>7.1f}x"
+        f"{new['mean_cycle_ms']:>9.2f}{ref['mean_cycle_ms']:>9.2f}"
+    )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=7)
-    parser.add_argument(
-        "--team-steps", type=int, default=100, help="control cycles of the 20-robot run"
-    )
-    parser.add_argument(
-        "--max-steps", type=int, default=None, help="cap every episode (a quick smoke run)"
-    )
+    parser.add_argument("--repeats", type=int, default=3, help="episodes per solver and row")
+    parser.add_argument("--team-steps", type=int, default=50, help="cycles of the 50-robot run")
+    parser.add_argument("--max-steps", type=int, default=None, help="cap every episode (smoke)")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_mpc.json"))
     args = parser.parse_args()
-    if args.team_steps < 1 or (args.max_steps is not None and args.max_steps < 1):
+    if (
+        args.repeats < 1
+        or args.team_steps < 1
+        or (args.max_steps is not None and args.max_steps < 1)
+    ):
         parser.error(
-            f"--team-steps and --max-steps must be >= 1, got {args.team_steps}, {args.max_steps}"
+            f"--repeats, --team-steps and --max-steps must be >= 1, got {args.repeats}, "
+            f"{args.team_steps}, {args.max_steps}"
         )
-    rows = []
+    print(f"{'':<27}{'newton':^22}{'scipy L-BFGS-B':^22}{'':>8}{'team cycle ms':^18}")
     print(
-        f"{'scenario':<15}{'α':>5}{'solves':>7}{'mean ms':>9}{'P95 ms':>8}{'iters':>7}"
-        f"{'cycle ms':>10}{'max cycle':>10}"
+        f"{'scenario':<15}{'α':>5}{'solves':>7}{'mean':>8}{'P95':>8}{'iters':>6}"
+        f"{'mean':>8}{'P95':>8}{'iters':>6}{'ratio':>8}{'newton':>9}{'scipy':>9}"
     )
+    rows = []
     with threadpool_limits(limits=1):
-        episode(CASES[0][0], 0.95, args.seed, max_steps=2)  # warm-up: numba's first load
+        for solver in mpc.SOLVERS:  # warm-up: numba's first load
+            episode(CASES[0][0], 0.95, args.seed, solver, 2)
         team = min(args.team_steps, args.max_steps or args.team_steps)
-        runs = [(n, a, args.max_steps) for n, a in CASES] + [(TEAM, 0.95, team)]
-        for name, alpha, steps in runs:
-            row = episode(name, alpha, args.seed, steps)
-            rows.append(row)
-            print(
-                f"{name:<15}{alpha:>5.2f}{row['solves']:>7}{row['mean_solve_ms']:>9.3f}"
-                f"{row['p95_solve_ms']:>8.3f}{row['mean_iterations']:>7.1f}"
-                f"{row['mean_cycle_ms']:>10.2f}{row['max_cycle_ms']:>10.2f}"
-            )
-    meta = machine_meta(seed=args.seed)
-    write_json(args.out, {"benchmark": "mpc_solve", "meta": meta, "rows": rows})
+        for name, alpha, steps in [(n, a, args.max_steps) for n, a in CASES] + [(TEAM, 0.95, team)]:
+            rows.append(side_by_side(name, alpha, args.seed, steps, args.repeats))
+            print_row(rows[-1])
+        parts = breakdown(args.seed, team)
+    print(f"\n{TEAM}, default solver ({mpc.MPCConfig().solver}), ms per team cycle:")
+    for label, ms in parts.items():
+        print(f"  {label:<28}{ms:>8.2f}  {100 * ms / parts['cycle']:>5.1f}%")
+    meta = machine_meta(seed=args.seed, repeats=args.repeats, team_steps=team)
+    write_json(
+        args.out, {"benchmark": "mpc_solve", "meta": meta, "rows": rows, "team_breakdown_ms": parts}
+    )
     print(f"wrote {args.out}")
 
 

@@ -52,8 +52,9 @@ SOLVERS = ("newton", "scipy")
 DEFAULT_SOLVER = "newton"
 OUTCOMES = ("converged", "iteration cap", "stalled", "failed")
 MAX_EVALUATIONS = 100
-"""Default cost-and-gradient evaluation budget per solve (scipy's ``maxfun``). With 18
-iterations neither solver came near it on the recorded problems (``bench_solver.py``)."""
+"""Default cost-and-gradient evaluation budget per solve. The compiled solver checks it
+before every evaluation; scipy (its ``maxfun``) after each line search, so it may
+overshoot by one line search."""
 PGTOL = 1e-5
 """Converged when max |x − P(x − ∇J)| <= PGTOL (scipy's L-BFGS-B default ``pgtol``)."""
 FTOL = 1e7 * np.finfo(float).eps
@@ -183,17 +184,18 @@ def _hessian_kernel(
             d2 = max(dx * mx + dy * my, 0.0)
             if radii[i, k] - np.sqrt(d2) > 0.0 and d2 > 0.0:
                 s = 2.0 * disc_w[k] / d2  # 2w ∇d ∇dᵀ
-                blocks[i, 0, 0] += s * mx * mx
-                blocks[i, 0, 1] += s * mx * my
-                blocks[i, 1, 0] += s * my * mx
-                blocks[i, 1, 1] += s * my * my
-                if curvature:
+                h00, h01, h11 = s * mx * mx, s * mx * my, s * my * my
+                if curvature:  # − 2w(R − d) ∇²d, ∇²d = (G − G e eᵀ G / d²) / d
                     d = np.sqrt(d2)
                     c = -2.0 * disc_w[k] * (radii[i, k] - d) / d
-                    blocks[i, 0, 0] += c * (metric[i, k, 0, 0] - mx * mx / d2)
-                    blocks[i, 0, 1] += c * (metric[i, k, 0, 1] - mx * my / d2)
-                    blocks[i, 1, 0] += c * (metric[i, k, 1, 0] - my * mx / d2)
-                    blocks[i, 1, 1] += c * (metric[i, k, 1, 1] - my * my / d2)
+                    g01 = 0.5 * (metric[i, k, 0, 1] + metric[i, k, 1, 0])
+                    h00 += c * (metric[i, k, 0, 0] - mx * mx / d2)
+                    h01 += c * (g01 - mx * my / d2)
+                    h11 += c * (metric[i, k, 1, 1] - my * my / d2)
+                blocks[i, 0, 0] += h00
+                blocks[i, 0, 1] += h01
+                blocks[i, 1, 0] += h01
+                blocks[i, 1, 1] += h11
         for axis in range(2):
             offset = (px if axis == 0 else py) - mid[axis]
             if abs(offset) - half[axis] > 0.0:

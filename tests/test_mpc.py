@@ -5,8 +5,9 @@ import pytest
 from conftest import fixed_env
 
 import controllers.mpc as mpc_module
+import controllers.solver as solver_module
 import riskenv
-from controllers import MPCConfig, RiskBoundedMPC
+from controllers import SOLVERS, CostWeights, MPCConfig, RiskBoundedMPC
 from riskenv import registry
 
 
@@ -35,6 +36,7 @@ def run(env, policy, seed):
         ({"horizon": 2.5}, r"MPC horizon must be an integer >= 1, got 2.5"),
         ({"wall_margin": "0.1"}, r"MPC wall_margin must be a number >= 0, got '0.1'"),
         ({"weights": {"goal": 1.0}}, r"MPC weights must be a CostWeights, got \{'goal': 1.0\}"),
+        ({"solver": "ipopt"}, r"MPC solver must be one of \('newton', 'scipy'\), got 'ipopt'"),
         ({"horizn": 8}, r"unknown RiskBoundedMPC option\(s\) 'horizn'; options are: alpha, belief"),
     ],
 )
@@ -111,30 +113,53 @@ def test_closed_loop_on_paper_3r2o_succeeds_without_collisions_and_replays():
             np.testing.assert_array_equal(a[agent], b[agent])
 
 
+@pytest.mark.parametrize("solver", SOLVERS)
 @pytest.mark.parametrize("failure", ["raises", "nan"])
-def test_a_solver_failure_falls_back_to_the_shifted_plan_and_is_counted(monkeypatch, failure):
+def test_a_solver_failure_falls_back_to_the_shifted_plan_and_is_counted(
+    monkeypatch, failure, solver
+):
     env = riskenv.parallel_env("paper-3r2o", max_steps=5)
-    policy = RiskBoundedMPC()
+    policy = RiskBoundedMPC(solver=solver)
     obs, _ = env.reset(seed=0)
     policy.reset(env, 0)
     first = policy.act(obs)  # a real plan per robot
     plans = {a: policy._plans[int(a[-1])].copy() for a in first}
-    real = mpc_module.minimize
+    if failure == "raises":
 
-    def broken(*args, **kwargs):
-        if failure == "raises":
+        def broken(*args):
             raise ValueError("solver exploded")
-        result = real(*args, **kwargs)
-        result.x = np.full_like(result.x, np.nan)
-        return result
 
-    monkeypatch.setattr(mpc_module, "minimize", broken)
+        monkeypatch.setattr(solver_module, f"_solve_{solver}", broken)
+    else:  # finite weights whose goal term overflows to inf: a non-finite cost
+        monkeypatch.setattr(policy, "_weights", lambda problem: CostWeights(goal=1e308))
     obs, *_ = env.step(first)
     fallback = policy.act({a: obs[a] for a in env.agents})
     stats = policy.statistics()
     assert stats["solver_failures"] == 3 and stats["solve_outcomes"][-3:] == ["failed"] * 3
     for agent in env.agents:
         np.testing.assert_array_equal(fallback[agent], plans[agent][1].astype(np.float32))
+
+
+def test_the_solver_option_picks_the_solver_and_both_close_the_loop(monkeypatch):
+    calls = []
+    real = mpc_module.solve
+
+    def spy(*args, **kwargs):
+        calls.append(kwargs["solver"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(mpc_module, "solve", spy)
+    for solver in SOLVERS:
+        env = riskenv.parallel_env("paper-3r2o", max_steps=30)
+        policy = RiskBoundedMPC(solver=solver)
+        metrics, actions = run(env, policy, seed=7)
+        stats = policy.statistics()
+        assert metrics.collisions == 0 and stats["solver_failures"] == 0
+        assert set(calls) == {solver} and len(calls) == sum(len(a) for a in actions)
+        assert len(stats["evaluations"]) == len(calls)
+        assert all(e >= i for e, i in zip(stats["evaluations"], stats["iterations"], strict=True))
+        calls.clear()
+    assert MPCConfig().solver == "newton"
 
 
 def test_it_offers_inflated_discs_and_planned_paths():
