@@ -16,6 +16,7 @@ from filterpy.kalman import KalmanFilter
 from numpy.typing import ArrayLike
 from scipy.stats import chi2
 
+from controllers import kalman as batch
 from controllers.motion import constant_velocity_model, reflected_step
 from riskenv import Scenario
 from riskenv.checks import is_integer, is_number
@@ -23,6 +24,10 @@ from riskenv.checks import is_integer, is_number
 MODELS = ("reflect", "cv")
 """Belief models: ``"reflect"`` knows the walls and the speed cap (:mod:`controllers.motion`);
 ``"cv"`` is the paper's plain constant-velocity filter (§3.3)."""
+KALMANS = ("batched", "filterpy")
+"""How the belief runs its M filters: ``"batched"``, one numpy/numba step over all of
+them (:mod:`controllers.kalman`); ``"filterpy"``, a ``KalmanFilter`` each (the
+reference, equal to 1e-12: ``tests/test_belief.py``)."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +54,8 @@ class BeliefConfig:
             innovation is improbable (a manoeuvre the model does not know).
         innovation_gate: for ``"reflect"``, a step is a manoeuvre when its normalised
             innovation yᵀS⁻¹y exceeds the χ²₂ quantile 1 − ``innovation_gate``.
+        kalman: one of ``KALMANS``: ``"batched"`` (default: the same numbers, about
+            10× faster at 50 obstacles) or ``"filterpy"`` (one filter per obstacle).
     """
 
     model: str = "reflect"
@@ -57,13 +64,16 @@ class BeliefConfig:
     initial_speed_std: float | None = None
     manoeuvre_noise: float = 0.3
     innovation_gate: float = 0.001
+    kalman: str = "batched"
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
             raise ValueError(f"BeliefConfig model must be one of {MODELS}, got {self.model!r}")
+        if self.kalman not in KALMANS:
+            raise ValueError(f"BeliefConfig kalman must be one of {KALMANS}, got {self.kalman!r}")
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name == "model" or value is None:
+            if f.name in ("model", "kalman") or value is None:
                 continue
             if not _non_negative(value):
                 raise ValueError(f"BeliefConfig {f.name} must be a number >= 0, got {value!r}")
@@ -116,6 +126,8 @@ class ObstacleBelief:
         initial_speed_std: s in m/s.
         world: the walls and speed cap the belief knows, or ``None`` (the paper's model).
         manoeuvre_noise: m/s; nis_limit: yᵀS⁻¹y above which a step is a manoeuvre.
+        kalman: ``"batched"`` (stacked arrays, :mod:`controllers.kalman`) or
+            ``"filterpy"`` (a ``KalmanFilter`` per obstacle, the reference).
     """
 
     def __init__(
@@ -130,11 +142,14 @@ class ObstacleBelief:
         world: KnownWorld | None = None,
         manoeuvre_noise: float = 0.0,
         nis_limit: float = math.inf,
+        kalman: str = "batched",
     ) -> None:
         if not (is_integer(n_obstacles) and n_obstacles >= 0):
             raise ValueError(f"n_obstacles must be an integer >= 0, got {n_obstacles!r}")
         if not (_non_negative(dt) and dt > 0):
             raise ValueError(f"dt must be a number > 0, got {dt!r}")
+        if kalman not in KALMANS:
+            raise ValueError(f"kalman must be one of {KALMANS}, got {kalman!r}")
         named = {
             "sigma_meas": sigma_meas,
             "position_noise": position_noise,
@@ -159,7 +174,9 @@ class ObstacleBelief:
             self._walls = np.asarray(world.workspace, dtype=float)
         self.H = np.hstack([np.eye(2), np.zeros((2, 2))])
         self.R = self.sigma_meas**2 * np.eye(2)
+        self.kalman = kalman
         self._filters: list[KalmanFilter] = []
+        self._x, self._P = np.empty((0, 4)), np.empty((0, 4, 4))  # "batched": the states
         self._initialised = False
         self.manoeuvres = 0  # steps redone with the manoeuvre noise, since construction
 
@@ -192,6 +209,7 @@ class ObstacleBelief:
             nis_limit=math.inf
             if cv or not config.innovation_gate
             else float(chi2.isf(config.innovation_gate, 2)),
+            kalman=config.kalman,
         )
 
     @property
@@ -202,14 +220,23 @@ class ObstacleBelief:
     def reset(self) -> None:
         """Forget everything; the next :meth:`update` initialises again."""
         self._filters = []
+        self._x, self._P = np.empty((0, 4)), np.empty((0, 4, 4))
         self._initialised = False
 
     def update(self, measurements: ArrayLike) -> None:
         """Fuse this step's measurement z_j of every obstacle, shape (M, 2) in m."""
         z = self._checked(measurements)
         if not self._initialised:
-            self._filters = [self._new_filter(zj) for zj in z]
+            if self.kalman == "batched":  # the prior of _new_filter, stacked
+                s2, v2 = self.sigma_meas**2, self.initial_speed_std**2
+                self._x = np.hstack([z, np.zeros_like(z)])
+                self._P = np.broadcast_to(np.diag([s2, s2, v2, v2]), (len(z), 4, 4)).copy()
+            else:
+                self._filters = [self._new_filter(zj) for zj in z]
             self._initialised = True
+            return
+        if self.kalman == "batched":
+            self._x, self._P = self._batched_update(z)
             return
         if self.world is None:
             for kf, zj in zip(self._filters, z, strict=True):
@@ -228,10 +255,31 @@ class ObstacleBelief:
                 kf.x, kf.P = xm[0].reshape(4, 1), Pm[0]
                 kf.update(zj.reshape(2, 1))
 
+    def _batched_update(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`update`'s filterpy loop as one step over the stacked filters."""
+        x, P, H, R = self._x, self._P, self.H, self.R
+        if self.world is None:
+            return batch.update(*batch.predict(x, P, self.F, self.Q), z, H, R)[:2]
+        x_post, P_post, nis = batch.update(*self._step(x, P, self.velocity_noise), z, H, R)
+        redo = nis > self.nis_limit  # manoeuvres: redone, widened
+        if redo.any():
+            self.manoeuvres += int(redo.sum())
+            q = math.hypot(self.velocity_noise, self.manoeuvre_noise)
+            prior = self._step(x[redo], P[redo], q)
+            x_post[redo], P_post[redo], _ = batch.update(*prior, z[redo], H, R)
+        return x_post, P_post
+
+    def _stacked(self) -> tuple[np.ndarray, np.ndarray]:
+        """The filters' means (M, 4) and covariances (M, 4, 4)."""
+        x = np.array([kf.x[:, 0] for kf in self._filters]).reshape(self.n_obstacles, 4)
+        return x, np.array([kf.P for kf in self._filters]).reshape(self.n_obstacles, 4, 4)
+
     def _step(self, x: np.ndarray, P: np.ndarray, q_vel: float) -> tuple[np.ndarray, np.ndarray]:
-        """The reflecting time update of (M, 4) means and (M, 4, 4) covariances."""
+        """The reflecting time update of (M, 4) means and (M, 4, 4) covariances
+        (compiled for ``"batched"``, the numpy reference for ``"filterpy"``)."""
         w = self.world
-        return reflected_step(
+        step = batch.reflected_step if self.kalman == "batched" else reflected_step
+        return step(
             x, P, dt=self.dt, q_vel=q_vel, q_pos=self.position_noise, workspace=self._walls,
             radius=w.radius, max_speed=w.max_speed,
         )  # fmt: skip
@@ -264,13 +312,13 @@ class ObstacleBelief:
     def state(self) -> np.ndarray:
         """Full state means [x, y, vx, vy], shape (M, 4)."""
         self._require_initialised()
-        return np.array([kf.x[:, 0] for kf in self._filters]).reshape(self.n_obstacles, 4)
+        return self._x.copy() if self.kalman == "batched" else self._stacked()[0]
 
     @property
     def state_covariance(self) -> np.ndarray:
         """Full state covariances, shape (M, 4, 4)."""
         self._require_initialised()
-        return np.array([kf.P for kf in self._filters]).reshape(self.n_obstacles, 4, 4)
+        return self._P.copy() if self.kalman == "batched" else self._stacked()[1]
 
     @property
     def mean(self) -> np.ndarray:
@@ -297,6 +345,12 @@ class ObstacleBelief:
         if not (is_integer(horizon) and horizon >= 1):
             raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
         x, P = self.state, self.state_covariance
+        if self.world is not None and self.kalman == "batched":
+            w = self.world
+            return batch.reflected_predict(
+                x, P, horizon, dt=self.dt, q_vel=self.velocity_noise, q_pos=self.position_noise,
+                workspace=self._walls, radius=w.radius, max_speed=w.max_speed,
+            )  # fmt: skip
         means = np.empty((horizon, self.n_obstacles, 2))
         covs = np.empty((horizon, self.n_obstacles, 2, 2))
         for i in range(horizon):

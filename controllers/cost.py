@@ -174,9 +174,9 @@ class PlanningProblem:
             raise ValueError(f"lower must not exceed upper, got {self.lower} and {self.upper}")
         g = self.obstacle_metric
         det = g[..., 0, 0] * g[..., 1, 1] - g[..., 0, 1] * g[..., 1, 0]
-        if not (
-            np.allclose(g, np.swapaxes(g, -1, -2)) and (g[..., 0, 0] > 0).all() and (det > 0).all()
-        ):
+        off, back = g[..., 0, 1], g[..., 1, 0]  # np.allclose(G, Gᵀ) on the off-diagonal, cheaper
+        symmetric = (np.abs(off - back) <= 1e-8 + 1e-5 * np.abs(back)).all()
+        if not (symmetric and (g[..., 0, 0] > 0).all() and (det > 0).all()):
             raise ValueError("obstacle_metric must hold symmetric positive definite 2x2 matrices")
 
 

@@ -1,16 +1,23 @@
-"""filterpy's Kalman predict and update, batched over M filters that share F, Q, H, R.
+"""The belief's per-step arithmetic batched over its M obstacles (paper §3.3).
 
-One robot's belief runs one filter per obstacle (paper §3.3). With 50 robots and 50
-obstacles that is 2,500 filterpy ``predict()`` + ``update()`` pairs per control cycle,
-about 25 µs each, mostly Python and per-call numpy overhead on 4 × 4 arrays. These
-functions do the same arithmetic, in filterpy's order, as one numpy expression over
-the stacked states: x (M, n), P (M, n, n), z (M, k). filterpy stays the reference:
-``tests/test_kalman.py`` checks them equal to ``filterpy.kalman.KalmanFilter`` to 1e-12.
+One robot's belief runs one filter per obstacle. With 50 robots and 50 obstacles that
+is 2,500 filterpy ``update()`` calls and 50 × (1 + N) reflecting time updates of 50
+obstacles per control cycle, mostly Python and per-call numpy overhead on 4 × 4
+arrays. Here the same arithmetic runs over the stacked states x (M, n), P (M, n, n),
+z (M, k): filterpy's ``predict()`` and ``update(z)`` as numpy expressions in
+filterpy's order (:func:`predict`, :func:`update`), and
+:func:`controllers.motion.reflected_step` as one compiled loop
+(:func:`reflected_step`). The references stay: ``tests/test_kalman.py`` checks these
+equal to ``filterpy.kalman.KalmanFilter`` and to ``motion.reflected_step`` to 1e-12,
+and ``BeliefConfig(kalman="filterpy")`` runs the belief on them.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 
 def predict(
@@ -25,12 +32,138 @@ def update(
     x: np.ndarray, P: np.ndarray, z: np.ndarray, H: np.ndarray, R: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """The measurement update of every filter with its z (M, k): filterpy's
-    ``KalmanFilter.update(z)``, the Joseph form P ← (I − KH) P (I − KH)ᵀ + K R Kᵀ."""
+    ``KalmanFilter.update(z)``, the Joseph form P ← (I − KH) P (I − KH)ᵀ + K R Kᵀ.
+    Returns new x, P and the normalised innovation squared yᵀS⁻¹y (M,) (filterpy's
+    ``mahalanobis`` squared)."""
     y = z - x @ H.T  # innovation
     PHT = P @ H.T  # (M, n, k)
     S = H @ PHT + R  # (M, k, k)
-    K = PHT @ np.linalg.inv(S)  # (M, n, k)
+    SI = np.linalg.inv(S)
+    K = PHT @ SI  # (M, n, k)
+    nis = np.einsum("mi,mij,mj->m", y, SI, y)
     x = x + (K @ y[..., None])[..., 0]
     I_KH = np.eye(x.shape[-1]) - K @ H
     P = I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
-    return x, P
+    return x, P, nis
+
+
+def reflected_step(
+    x: np.ndarray,
+    P: np.ndarray,
+    *,
+    dt: float,
+    q_vel: float | np.ndarray,
+    q_pos: float,
+    workspace: np.ndarray,
+    radius: float,
+    max_speed: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`controllers.motion.reflected_step` (same arguments, same result to 1e-12),
+    one compiled loop over the obstacles."""
+    q2 = np.broadcast_to(np.asarray(q_vel, dtype=float) ** 2, (len(x),))
+    walls = np.asarray(workspace, dtype=float)
+    return _reflect_kernel(
+        np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(P, dtype=float),
+        np.ascontiguousarray(q2), float(dt), float(q_pos) ** 2, walls, float(radius),
+        float(max_speed),
+    )  # fmt: skip
+
+
+def reflected_predict(
+    x: np.ndarray,
+    P: np.ndarray,
+    horizon: int,
+    *,
+    dt: float,
+    q_vel: float,
+    q_pos: float,
+    workspace: np.ndarray,
+    radius: float,
+    max_speed: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``horizon`` reflected steps in one compiled call: position means (N, M, 2) and
+    covariances (N, M, 2, 2) after steps 1 … N (the belief's open-loop prediction)."""
+    q2 = np.full(len(x), float(q_vel) ** 2)
+    return _predict_kernel(
+        np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(P, dtype=float), q2,
+        int(horizon), float(dt), float(q_pos) ** 2, np.asarray(workspace, dtype=float),
+        float(radius), float(max_speed),
+    )  # fmt: skip
+
+
+@njit(cache=True, fastmath=False)
+def _predict_kernel(x, P, q2, horizon, dt, q_pos2, walls, radius, max_speed):
+    m = x.shape[0]
+    means, covs = np.empty((horizon, m, 2)), np.empty((horizon, m, 2, 2))
+    for i in range(horizon):
+        x, P = _reflect_kernel(x, P, q2, dt, q_pos2, walls, radius, max_speed)
+        means[i] = x[:, :2]
+        covs[i] = P[:, :2, :2]
+    return means, covs
+
+
+_SIGNS = ((1.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0))  # none, x, y, both reflected
+
+
+@njit(cache=True, fastmath=False)
+def _ndtr(a):
+    return 0.5 * math.erfc(-a / math.sqrt(2.0))
+
+
+@njit(cache=True, fastmath=False)
+def _reflect_kernel(x, P, q2, dt, q_pos2, walls, radius, max_speed):
+    """Per obstacle: the speed cap, the velocity noise, the reflection probabilities π
+    per axis, then the moment-matched mixture of the four reflected components."""
+    m = x.shape[0]
+    mean_out, cov_out = np.empty((m, 4)), np.empty((m, 4, 4))
+    pre, pi, w = np.empty(4), np.empty(2), np.empty(4)
+    means, covs, fb, d = np.empty((4, 4)), np.empty((4, 4, 4)), np.empty((4, 4)), np.empty(4)
+    pp, cov, mean = np.empty((4, 4)), np.empty((4, 4)), np.empty(4)
+    for j in range(m):
+        speed = math.hypot(x[j, 2], x[j, 3])
+        scale = max_speed / max(speed, 1e-300) if speed > max_speed else 1.0
+        pre[0], pre[1], pre[2], pre[3] = x[j, 0], x[j, 1], x[j, 2] * scale, x[j, 3] * scale
+        pp[:] = P[j]
+        pp[2, 2] += q2[j]
+        pp[3, 3] += q2[j]
+        for a in range(2):  # π: the rule fires when p + 2Δt·v is beyond the inset wall
+            var_p, var_v, cov_pv = pp[a, a], pp[a + 2, a + 2], pp[a, a + 2]
+            ahead = pre[a] + 2.0 * dt * pre[a + 2]
+            sd_ahead = math.sqrt(max(var_p + 4.0 * dt * cov_pv + 4.0 * dt * dt * var_v, 1e-18))
+            sd_v = math.sqrt(max(var_v, 1e-18))
+            high = _ndtr((ahead - (walls[a] - radius)) / sd_ahead) * _ndtr(pre[a + 2] / sd_v)
+            low = _ndtr((radius - ahead) / sd_ahead) * _ndtr(-pre[a + 2] / sd_v)
+            pi[a] = min(max(high + low, 0.0), 1.0)
+        w[0], w[1] = (1 - pi[0]) * (1 - pi[1]), pi[0] * (1 - pi[1])
+        w[2], w[3] = (1 - pi[0]) * pi[1], pi[0] * pi[1]
+        for c in range(4):  # component c: A = F·D, D = diag(1, 1, S): A P Aᵀ = F (D P D) Fᵀ
+            sx, sy = _SIGNS[c]
+            d[0], d[1], d[2], d[3] = 1.0, 1.0, sx, sy
+            for r in range(4):
+                for k in range(4):
+                    fb[r, k] = d[r] * d[k] * pp[r, k]
+            for r in range(2):
+                means[c, r] = pre[r] + dt * d[r + 2] * pre[r + 2]
+                means[c, r + 2] = d[r + 2] * pre[r + 2]
+                for k in range(4):
+                    fb[r, k] += dt * fb[r + 2, k]  # F (D P D)
+            for r in range(4):
+                for k in range(4):
+                    covs[c, r, k] = fb[r, k] + (dt * fb[r, k + 2] if k < 2 else 0.0)
+        for r in range(4):
+            mean[r] = (
+                w[0] * means[0, r] + w[1] * means[1, r] + w[2] * means[2, r] + w[3] * means[3, r]
+            )
+        cov[:] = 0.0
+        for c in range(4):
+            for r in range(4):
+                for col in range(4):
+                    spread = (means[c, r] - mean[r]) * (means[c, col] - mean[col])
+                    cov[r, col] += w[c] * (covs[c, r, col] + spread)
+        cov[0, 0] += q_pos2
+        cov[1, 1] += q_pos2
+        mean_out[j] = mean
+        for r in range(4):
+            for k in range(4):
+                cov_out[j, r, k] = 0.5 * (cov[r, k] + cov[k, r])
+    return mean_out, cov_out

@@ -6,6 +6,7 @@ surrogate, not a certified probability of no collision (SPEC.md).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -27,7 +28,14 @@ def kappa(alpha: float) -> float:
         raise ValueError(f"alpha must be a number in (0, 1), got {alpha!r}")
     if not 0.0 < alpha < 1.0:  # also rejects NaN
         raise ValueError(f"alpha must lie in (0, 1), got {alpha}")
-    return math.sqrt(float(chi2.ppf(float(alpha), 2)))
+    return _kappa(float(alpha))
+
+
+@functools.lru_cache(maxsize=64)
+def _kappa(alpha: float) -> float:
+    """sqrt(χ²₂⁻¹(α)), cached: the MPC asks once per robot and cycle, scipy's ppf costs
+    ~0.1 ms."""
+    return math.sqrt(float(chi2.ppf(alpha, 2)))
 
 
 def sigma_max(cov: ArrayLike) -> np.ndarray:
