@@ -11,7 +11,8 @@ thread. Targets (issue 15): paper-3r2o mean <= 0.25 ms and P95 <= 0.5 ms per sol
 paper-5r4o mean <= 0.35 ms, random-50r50o team cycle <= 50 ms mean. Then the
 breakdown of the team cycle of random-50r50o with the default solver: belief update
 and prediction, inflation, predicting the others, building the problem, the solve,
-and the rest (decoding observations, the rollout, the BLAS limit).
+and the rest (decoding observations, the rollout, the BLAS limit), once with the
+belief's batched filters (the default) and once with filterpy's, one per obstacle.
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ from threadpoolctl import threadpool_limits
 
 import controllers.mpc as mpc
 import riskenv
-from controllers import ObstacleBelief, PlanningProblem, RiskBoundedMPC
+from controllers import BeliefConfig, ObstacleBelief, PlanningProblem, RiskBoundedMPC
+from controllers.belief import KALMANS
 from riskenv.results import machine_meta, write_json
 
 CASES = [(n, a) for n in ("paper-3r2o", "paper-5r2o", "paper-5r4o") for a in (0.90, 0.95, 0.99)]
@@ -92,15 +94,16 @@ def timed(owner: object, attribute: str, totals: dict[str, float], label: str):
         setattr(owner, attribute, real)
 
 
-def breakdown(seed: int, steps: int) -> dict[str, float]:
-    """ms per team cycle of random-50r50o spent in each part (default solver)."""
+def breakdown(seed: int, steps: int, kalman: str) -> dict[str, float]:
+    """ms per team cycle of random-50r50o spent in each part (default solver), with the
+    belief's filters run by ``kalman`` (``"batched"`` or the ``"filterpy"`` reference)."""
     env = riskenv.parallel_env(TEAM, max_steps=steps)
-    policy = RiskBoundedMPC()
+    policy = RiskBoundedMPC(belief=BeliefConfig(kalman=kalman))
     obs, _ = env.reset(seed=seed)
     policy.reset(env, seed)
     totals: dict[str, float] = defaultdict(float)
     parts = [
-        (ObstacleBelief, "update", "belief update (filterpy)"),
+        (ObstacleBelief, "update", "belief update"),
         (ObstacleBelief, "predict", "belief prediction over N"),
         (policy, "_inflate", "inflation (R_safe)"),
         (RiskBoundedMPC, "_others", "predicting the others"),
@@ -164,10 +167,19 @@ def main() -> None:
         for name, alpha, steps in [(n, a, args.max_steps) for n, a in CASES] + [(TEAM, 0.95, team)]:
             rows.append(side_by_side(name, alpha, args.seed, steps, args.repeats))
             print_row(rows[-1])
-        parts = breakdown(args.seed, team)
-    print(f"\n{TEAM}, default solver ({mpc.MPCConfig().solver}), ms per team cycle:")
-    for label, ms in parts.items():
-        print(f"  {label:<28}{ms:>8.2f}  {100 * ms / parts['cycle']:>5.1f}%")
+        parts = {}
+        for kalman in KALMANS * args.repeats:  # alternating; each engine's fastest cycle
+            run = breakdown(args.seed, team, kalman)
+            if kalman not in parts or run["cycle"] < parts[kalman]["cycle"]:
+                parts[kalman] = run
+    print(f"\n{TEAM}, default solver ({mpc.MPCConfig().solver}), ms per team cycle, by belief:")
+    print(f"  {'part':<28}" + "".join(f"{k:>18}" for k in KALMANS))
+    for label in parts[KALMANS[0]]:
+        cells = "".join(
+            f"{parts[k][label]:>10.2f} ({100 * parts[k][label] / parts[k]['cycle']:>3.0f}%)"
+            for k in KALMANS
+        )
+        print(f"  {label:<28}{cells}")
     meta = machine_meta(seed=args.seed, repeats=args.repeats, team_steps=team)
     write_json(
         args.out, {"benchmark": "mpc_solve", "meta": meta, "rows": rows, "team_breakdown_ms": parts}
