@@ -71,7 +71,8 @@ def side_by_side(name: str, alpha: float, seed: int, steps: int | None, repeats:
             row = episode(name, alpha, seed, solver, steps)
             if solver not in best or row["mean_solve_ms"] < best[solver]["mean_solve_ms"]:
                 best[solver] = row
-    return {"scenario": name, "alpha": alpha, **best}
+    scenario = riskenv.scenarios.get(name)
+    return {"scenario": name, "alpha": alpha, "robots": scenario.n_robots, **best}
 
 
 @contextlib.contextmanager

@@ -55,13 +55,14 @@ def recording(problems: list):
         mpc.solve = real
 
 
-def record_problems(seed: int) -> list:
+def record_problems(seed: int, max_steps: int | None = None) -> list:
     """The problems of one scipy-driven episode per preset and α."""
     problems: list = []
+    mpc.RiskBoundedMPC().reset(riskenv.parallel_env(PRESETS[0]))  # its warm-up solve, unrecorded
     with recording(problems):
         for name in PRESETS:
             for alpha in ALPHAS:
-                env = riskenv.parallel_env(name)
+                env = riskenv.parallel_env(name, **({"max_steps": max_steps} if max_steps else {}))
                 policy = mpc.RiskBoundedMPC(alpha=alpha, solver="scipy")
                 obs, _ = env.reset(seed=seed)
                 policy.reset(env, seed)
@@ -122,7 +123,7 @@ def report_costs(data: dict) -> dict:
     return summary
 
 
-def closed_loop(seed: int, episodes: int, workers: int) -> list[dict]:
+def closed_loop(seed: int, episodes: int, workers: int, max_steps: int | None) -> list[dict]:
     """Per preset and solver: success (Wilson 95%), collisions, min d(R,O), time to finish."""
     rows = []
     print(f"{'scenario':<12}{'solver':<8}{'success (Wilson 95%)':>24}{'collisions':>16}"
@@ -130,7 +131,8 @@ def closed_loop(seed: int, episodes: int, workers: int) -> list[dict]:
     for name in PRESETS:
         for solver in mpc.SOLVERS:
             results = run(["mpc"], [0.95], name, seed, episodes, workers=workers,
-                          options={"solver": solver})  # fmt: skip
+                          options={"solver": solver},
+                          overrides={"max_steps": max_steps} if max_steps else None)  # fmt: skip
             records = results.episodes
             wins = sum(r.success for r in records)
             ci = binomtest(wins, len(records)).proportion_ci(method="wilson")
@@ -152,17 +154,20 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="timed solves per problem")
     parser.add_argument("--episodes", type=int, default=100, help="seeds per preset (part 2)")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--max-steps", type=int, default=None, help="cap every episode (smoke)")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_solver.json"))
     args = parser.parse_args()
-    if args.repeats < 1 or args.episodes < 0 or args.workers < 1:
+    if args.repeats < 1 or args.episodes < 0 or args.workers < 1 or (args.max_steps or 1) < 1:
         parser.error(
-            f"--repeats and --workers must be >= 1 and --episodes >= 0, got "
-            f"{args.repeats}, {args.workers}, {args.episodes}"
+            f"--repeats, --workers and --max-steps must be >= 1 and --episodes >= 0, got "
+            f"{args.repeats}, {args.workers}, {args.max_steps}, {args.episodes}"
         )
     with threadpool_limits(limits=1):
-        problems = record_problems(args.seed)
+        problems = record_problems(args.seed, args.max_steps)
         summary = report_costs(compare(problems, args.repeats))
-    loop = closed_loop(args.seed, args.episodes, args.workers) if args.episodes else []
+    loop = (
+        closed_loop(args.seed, args.episodes, args.workers, args.max_steps) if args.episodes else []
+    )
     meta = machine_meta(seed=args.seed, repeats=args.repeats, episodes=args.episodes)
     write_json(
         args.out, {"benchmark": "solver", "meta": meta, "costs": summary, "closed_loop": loop}

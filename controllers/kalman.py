@@ -30,21 +30,71 @@ def predict(
 
 def update(
     x: np.ndarray, P: np.ndarray, z: np.ndarray, H: np.ndarray, R: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """The measurement update of every filter with its z (M, k): filterpy's
-    ``KalmanFilter.update(z)``, the Joseph form P ← (I − KH) P (I − KH)ᵀ + K R Kᵀ.
-    Returns new x, P and the normalised innovation squared yᵀS⁻¹y (M,) (filterpy's
-    ``mahalanobis`` squared)."""
-    y = z - x @ H.T  # innovation
-    PHT = P @ H.T  # (M, n, k)
-    S = H @ PHT + R  # (M, k, k)
-    SI = np.linalg.inv(S)
-    K = PHT @ SI  # (M, n, k)
-    nis = np.einsum("mi,mij,mj->m", y, SI, y)
-    x = x + (K @ y[..., None])[..., 0]
-    I_KH = np.eye(x.shape[-1]) - K @ H
-    P = I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
-    return x, P, nis
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The measurement update of every filter with its position z (M, 2): filterpy's
+    ``KalmanFilter.update(z)``, the Joseph form P ← (I − KH) P (I − KH)ᵀ + K R Kᵀ, one
+    compiled loop. Returns new x, P and the normalised innovation squared yᵀS⁻¹y (M,)
+    (filterpy's ``mahalanobis`` squared)."""
+    z = np.asarray(z, dtype=float)
+    if z.ndim != 2 or z.shape[1] != 2 or np.shape(H)[0] != 2 or np.shape(R) != (2, 2):
+        raise ValueError(f"update takes z (M, 2), H (2, n), R (2, 2), got {z.shape}, "
+                         f"{np.shape(H)}, {np.shape(R)}")  # fmt: skip
+    return _update_kernel(
+        np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(P, dtype=float),
+        np.ascontiguousarray(z), np.asarray(H, dtype=float), np.asarray(R, dtype=float),
+    )  # fmt: skip
+
+
+@njit(cache=True, fastmath=False)
+def _dot(a, b):
+    acc = 0.0
+    for i in range(a.shape[0]):
+        acc += a[i] * b[i]
+    return acc
+
+
+@njit(cache=True, fastmath=False)
+def _update_kernel(x, P, z, H, R):
+    m, n = x.shape
+    x_out, P_out, nis = np.empty((m, n)), np.empty((m, n, n)), np.empty(m)
+    y, PHT, K, IKH = np.empty(2), np.empty((n, 2)), np.empty((n, 2)), np.empty((n, n))
+    S, SI, tmp = np.empty((2, 2)), np.empty((2, 2)), np.empty((n, n))
+    for j in range(m):
+        for a in range(2):
+            y[a] = z[j, a] - _dot(H[a], x[j])
+        for r in range(n):
+            for a in range(2):
+                PHT[r, a] = _dot(P[j, r], H[a])
+        for a in range(2):
+            for c in range(2):
+                S[a, c] = _dot(H[a], PHT[:, c]) + R[a, c]
+        det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+        SI[0, 0], SI[0, 1], SI[1, 0], SI[1, 1] = (
+            S[1, 1] / det,
+            -S[0, 1] / det,
+            -S[1, 0] / det,
+            S[0, 0] / det,
+        )
+        nis[j] = 0.0
+        for a in range(2):
+            for c in range(2):
+                nis[j] += y[a] * SI[a, c] * y[c]
+        for r in range(n):
+            for a in range(2):
+                K[r, a] = PHT[r, 0] * SI[0, a] + PHT[r, 1] * SI[1, a]
+            x_out[j, r] = x[j, r] + K[r, 0] * y[0] + K[r, 1] * y[1]
+            for c in range(n):
+                IKH[r, c] = (1.0 if r == c else 0.0) - K[r, 0] * H[0, c] - K[r, 1] * H[1, c]
+        for r in range(n):  # (I − KH) P
+            for c in range(n):
+                tmp[r, c] = _dot(IKH[r], P[j, :, c])
+        for r in range(n):  # … (I − KH)ᵀ + K R Kᵀ
+            for c in range(n):
+                krk = 0.0
+                for a in range(2):
+                    krk += K[r, a] * (R[a, 0] * K[c, 0] + R[a, 1] * K[c, 1])
+                P_out[j, r, c] = _dot(tmp[r], IKH[c]) + krk
+    return x_out, P_out, nis
 
 
 def reflected_step(

@@ -13,16 +13,17 @@ component, from the same warm start:
   variables; on the ε-active bounds (Bertsekas 1982) a diagonally scaled gradient
   step; an Armijo backtracking line search (halving) along the projected path.
 
-Chosen by measurement on the 1809 problems of ``benchmarks/bench_solver.py`` (seed 7;
-ratio J_newton / J_scipy, share <= 1.005 / worst / solves at the iteration cap):
-Gauss–Newton throughout 99.56% / 3.08 / 110; exact Hessian with the Gauss–Newton
-fallback (this one) 99.67% / 1.65 / 81; the same with the step capped at 0.5 or 1.0
-v_max 99.34% / 51 and 99.39% / 116; quadratic-interpolation backtracking 99.06% /
-1.65 / 250. Newton needs about 6 iterations and 21 evaluations where L-BFGS-B needs
-15 and 29, and every iteration runs inside one compiled call: ~20× faster per solve.
-A compiled L-BFGS-B was not built: its iteration count, not its per-iteration cost, is
-what Newton's curvature removes. The remaining worse costs (0.3% of problems) are
-other local minima of this non-convex cost (another side of an obstacle).
+Chosen by measurement on the 1,809 problems ``benchmarks/bench_solver.py`` recorded
+(seed 7, with the constant-velocity belief of the time), as share of J_newton / J_scipy
+<= 1.005 / worst ratio / solves at the iteration cap: Gauss–Newton throughout 99.56% /
+3.08 / 110; the exact Hessian with the Gauss–Newton fallback (this one) 99.67% / 1.65 /
+81; that with the step capped at v_max 99.39% / 116 / 82; Gauss–Newton capped at 0.5
+v_max 99.34% / 51 / 113; quadratic-interpolation backtracking 99.06% / 1.65 / 250.
+Newton needs about 6 iterations and 20 evaluations where L-BFGS-B needs 14 and 28, and
+all of them run inside one compiled call: ~20× faster per solve. A compiled L-BFGS-B
+was not built: Newton's gain is the iterations it saves, which compiling L-BFGS-B would
+not. The worse costs left (0.3% of the problems) are other local minima of this
+non-convex cost (passing an obstacle on its other side).
 
 Both stop at the same tests as scipy's L-BFGS-B: the projected gradient's largest
 component <= ``PGTOL`` (converged), a relative decrease <= ``FTOL`` (converged), an

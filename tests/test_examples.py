@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -63,17 +64,45 @@ def test_custom_policy_loads_by_module_path_and_drives():
     assert np.all(env.simulation.distance < start - 3.0)  # it makes its way to the goals
 
 
-def test_bench_mpc_prints_a_table_and_writes_json(tmp_path):
+def test_bench_mpc_prints_both_solvers_and_the_breakdown_and_writes_json(tmp_path):
     out = tmp_path / "mpc.json"
-    done = run("benchmarks/bench_mpc.py", "--max-steps", "3", "--out", str(out))
+    args = ("--max-steps", "3", "--repeats", "1", "--team-steps", "2", "--out", str(out))
+    done = run("benchmarks/bench_mpc.py", *args)
     assert done.returncode == 0, done.stderr
-    rows = json.loads(out.read_text())["rows"]
+    result = json.loads(out.read_text())
+    rows = result["rows"]
     assert [(r["scenario"], r["alpha"]) for r in rows][:3] == [
         ("paper-3r2o", a) for a in (0.9, 0.95, 0.99)
     ]
-    assert rows[-1]["scenario"] == "random-20r20o" and rows[-1]["robots"] == 20
-    assert all(r["mean_solve_ms"] > 0 and r["solves"] == 3 * r["robots"] for r in rows)
-    assert "mean ms" in done.stdout and "random-20r20o" in done.stdout
+    assert rows[-1]["scenario"] == "random-50r50o" and rows[-1]["robots"] == 50
+    for r in rows:
+        steps = 2 if r["robots"] == 50 else 3
+        for solver in ("newton", "scipy"):
+            assert r[solver]["mean_solve_ms"] > 0 and r[solver]["solves"] == steps * r["robots"]
+    for parts in result["team_breakdown_ms"].values():
+        assert sum(v for k, v in parts.items() if k != "cycle") == pytest.approx(parts["cycle"])
+    assert "belief update" in done.stdout and "random-50r50o" in done.stdout
+
+
+def test_bench_solver_compares_the_solvers_on_recorded_problems(tmp_path):
+    out = tmp_path / "solver.json"
+    args = ("--max-steps", "2", "--repeats", "1", "--episodes", "2", "--workers", "1")
+    done = run("benchmarks/bench_solver.py", *args, "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    result = json.loads(out.read_text())
+    assert result["costs"]["problems"] == 2 * (3 + 5 + 5) * 3  # 2 cycles, 3 presets, 3 α
+    assert set(result["costs"]["newton"]["outcomes"]) == {
+        "converged",
+        "iteration cap",
+        "stalled",
+        "failed",
+    }
+    assert [(r["scenario"], r["solver"]) for r in result["closed_loop"]] == [
+        (name, solver)
+        for name in ("paper-3r2o", "paper-5r2o", "paper-5r4o")
+        for solver in ("newton", "scipy")
+    ]
+    assert "J_newton / J_scipy" in done.stdout
 
 
 def test_bench_ppo_prints_a_table_and_writes_json(tmp_path):

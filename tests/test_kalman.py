@@ -118,3 +118,10 @@ def test_an_unknown_kalman_engine_is_named():
     ):
         ObstacleBelief(1, dt=0.2, sigma_meas=0.1, position_noise=0, velocity_noise=0,
                        initial_speed_std=0.5, kalman="ukf")  # fmt: skip
+
+
+def test_update_takes_positions_only_and_says_so():
+    with pytest.raises(
+        ValueError, match=re.escape("update takes z (M, 2), H (2, n), R (2, 2), got (3, 3)")
+    ):
+        kalman.update(np.zeros((3, 4)), np.zeros((3, 4, 4)), np.zeros((3, 3)), H, np.eye(2))
