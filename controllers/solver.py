@@ -18,7 +18,9 @@ Chosen by measurement on the 1,809 problems ``benchmarks/bench_solver.py`` recor
 <= 1.005 / worst ratio / solves at the iteration cap: Gauss–Newton throughout 99.56% /
 3.08 / 110; the exact Hessian with the Gauss–Newton fallback (this one) 99.67% / 1.65 /
 81; that with the step capped at v_max 99.39% / 116 / 82; Gauss–Newton capped at 0.5
-v_max 99.34% / 51 / 113; quadratic-interpolation backtracking 99.06% / 1.65 / 250.
+v_max 99.34% / 51 / 113; quadratic-interpolation backtracking 99.06% / 1.65 / 250;
+Levenberg–Marquardt damping of the diagonal (λ₀ 0.3–3) 98.95–99.23% / 2.4–3.1, in 9–11
+iterations instead of 6.
 Newton needs about 6 iterations and 20 evaluations where L-BFGS-B needs 14 and 28, and
 all of them run inside one compiled call: ~20× faster per solve. A compiled L-BFGS-B
 was not built: Newton's gain is the iterations it saves, which compiling L-BFGS-B would
