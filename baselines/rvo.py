@@ -52,7 +52,7 @@ from baselines.orca import (
     orca_half_plane,
     wall_half_planes,
 )
-from controllers.belief import BeliefConfig, ObstacleBelief
+from controllers.belief import BeliefConfig, ObstacleBelief, belief_config
 from controllers.risk import kappa
 from riskenv import Circle
 from riskenv.checks import is_integer, is_number
@@ -108,8 +108,7 @@ class ORCAConfig:
         for key in ("perturbation", "buffer"):
             if not _number_at_least(getattr(self, key), 0.0, strict=False):
                 raise ValueError(f"ORCA {key} must be a number >= 0, got {getattr(self, key)!r}")
-        if not isinstance(self.belief, BeliefConfig):
-            raise ValueError(f"ORCA belief must be a BeliefConfig, got {self.belief!r}")
+        object.__setattr__(self, "belief", belief_config(self.belief, "ORCA"))
 
 
 def _number_at_least(value: object, low: float, *, strict: bool) -> bool:

@@ -9,6 +9,7 @@ MPC horizon: μ_{k+i} = F^i μ_k, Σ_{k+i} = F Σ_{k+i-1} Fᵀ + Q.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -47,9 +48,10 @@ class BeliefConfig:
             ``None`` takes the scenario's ``obstacle_velocity_noise`` (the true model).
         initial_speed_std: prior std of each velocity component at the first
             measurement in m/s; ``None``: for ``"cv"`` the scenario's
-            ``obstacle_max_speed`` (the paper's filter as it was); for ``"reflect"`` the
-            root mean square of the scenario's initial speed range, so that a start
-            disc is as large as the obstacles' speeds warrant and no larger.
+            ``obstacle_max_speed`` (the paper's filter as it was); for ``"reflect"``
+            sqrt(E[s²]/2) with s uniform in the scenario's ``obstacle_speed``: an
+            isotropic prior whose E|v|² is that of the obstacles' initial speeds, so
+            that a start disc is as large as their speeds warrant and no larger.
         manoeuvre_noise: for ``"reflect"``, the velocity std (m/s) added to a step whose
             innovation is improbable (a manoeuvre the model does not know).
         innovation_gate: for ``"reflect"``, a step is a manoeuvre when its normalised
@@ -81,6 +83,25 @@ class BeliefConfig:
             raise ValueError(
                 f"BeliefConfig innovation_gate must lie in [0, 1), got {self.innovation_gate!r}"
             )
+
+
+def belief_config(value: object, owner: str) -> BeliefConfig:
+    """``value`` as a :class:`BeliefConfig`: one itself, or a mapping of its fields (as
+    ``--option 'belief={model="cv"}'`` gives); else ``ValueError`` naming ``owner``."""
+    if isinstance(value, BeliefConfig):
+        return value
+    if isinstance(value, Mapping):
+        known = {f.name for f in fields(BeliefConfig)}
+        unknown = sorted(set(value) - known)
+        if unknown:
+            raise ValueError(
+                f"{owner} belief: unknown field(s) {', '.join(map(repr, unknown))}; "
+                f"fields are: {', '.join(sorted(known))}"
+            )
+        return BeliefConfig(**value)
+    raise ValueError(
+        f"{owner} belief must be a BeliefConfig or a mapping of its fields, got {value!r}"
+    )
 
 
 @dataclass(frozen=True)
@@ -193,7 +214,8 @@ class ObstacleBelief:
         s = config.initial_speed_std
         if s is None:
             lo, hi = scenario.obstacle_speed
-            s = scenario.obstacle_max_speed if cv else math.sqrt((lo * lo + lo * hi + hi * hi) / 3)
+            mean_square = (lo * lo + lo * hi + hi * hi) / 3  # E[s²], s ~ U(lo, hi)
+            s = scenario.obstacle_max_speed if cv else math.sqrt(mean_square / 2)
         world = None if cv else KnownWorld(
             scenario.workspace, scenario.obstacle_radius, scenario.obstacle_max_speed
         )  # fmt: skip

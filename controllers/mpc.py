@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
-from controllers.belief import BeliefConfig, ObstacleBelief
+from controllers.belief import BeliefConfig, ObstacleBelief, belief_config
 from controllers.cost import CostWeights, PlanningProblem, cost_and_gradient, rollout
 from controllers.risk import B_OBS, ellipse_inflation, kappa, r_rr, r_safe
 from controllers.solver import DEFAULT_SOLVER, SOLVERS, SolveResult, solve
@@ -83,9 +83,9 @@ class MPCConfig:
         margin = self.wall_margin
         if not (is_number(margin) and margin >= 0):
             raise ValueError(f"MPC wall_margin must be a number >= 0, got {margin!r}")
-        for key, kind in (("weights", CostWeights), ("belief", BeliefConfig)):
-            if not isinstance(getattr(self, key), kind):
-                raise ValueError(f"MPC {key} must be a {kind.__name__}, got {getattr(self, key)!r}")
+        if not isinstance(self.weights, CostWeights):
+            raise ValueError(f"MPC weights must be a CostWeights, got {self.weights!r}")
+        object.__setattr__(self, "belief", belief_config(self.belief, "MPC"))
 
 
 @functools.cache

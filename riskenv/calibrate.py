@@ -41,6 +41,7 @@ from riskenv.episodes import EpisodeOutcome, EpisodeTask, check_alpha, check_cou
 from riskenv.obstacles import MANOEUVRES
 from riskenv.results import atomic_write, csv_line, machine_meta, write_json
 from riskenv.scenario import Scenario
+from riskenv.sweep import PolicyEntry
 
 RESAMPLES = 1000
 """Bootstrap resamples of the episodes for each 95% interval."""
@@ -125,7 +126,8 @@ def run(
 ) -> Calibration:
     """Measure the coverage of ``policies`` on ``scenario``; see the module docstring.
 
-    ``options`` go to every policy that takes them (e.g. ``{"belief": BeliefConfig(model="cv")}``).
+    ``options`` go to every policy that takes them, e.g. ``{"belief": {"model": "cv"}}``
+    for the paper's filter; an option that none of them takes is an error.
     Rows are ordered by policy, then α.
     """
     policies = (policies,) if isinstance(policies, str) else tuple(policies)
@@ -134,28 +136,31 @@ def run(
     if not isinstance(sc, Scenario):
         raise ValueError(f"scenario must be a name or a Scenario, got {scenario!r}")
     _check(policies, alphas, sc)
+    for key in options or {}:
+        if not any(registry.accepts(spec, key) for spec in policies):
+            raise ValueError(f"none of the policies {', '.join(policies)} takes option {key!r}")
     check_count("episodes", episodes)
     first = sc.seed if seed is None else check_count("seed", seed, low=0)
     seeds = range(first, first + episodes)
-    groups: list[tuple[str, float | None]] = []
+    groups: list[tuple[PolicyEntry, float | None]] = []
     tasks: list[EpisodeTask] = []
     for spec in policies:
         given = {k: v for k, v in (options or {}).items() if registry.accepts(spec, k)}
+        entry = PolicyEntry(spec, given)  # named mpc[belief={model="cv"}] with options
         runs: list[float | None] = list(alphas) if registry.accepts(spec, "alpha") else [None]
         for a in runs:
-            groups.append((spec, a))
+            groups.append((entry, a))
             tasks += [
-                EpisodeTask(spec, a, sc, s, options=tuple(given.items()), predictions=True)
+                EpisodeTask(spec, a, sc, s, options=entry.options, label=entry.label,
+                            predictions=True)
                 for s in seeds
-            ]
-    outcomes = run_tasks(
-        make_backend(backend, workers, address), tasks, lambda o: None, progress=progress
-    )
+            ]  # fmt: skip
+    backend = make_backend(backend, workers, address)
+    outcomes = run_tasks(backend, tasks, lambda o: None, progress=progress)
     rows = []
-    for g, (spec, a) in enumerate(groups):
+    for g, (entry, a) in enumerate(groups):
         chunk = outcomes[g * episodes : (g + 1) * episodes]
-        scored = [a] if a is not None else list(alphas)
-        rows += summarise(spec, sc.name, chunk, scored)
+        rows += summarise(entry.label, sc.name, chunk, [a] if a is not None else list(alphas))
     files = save(rows, Path(out)) if out is not None else ()
     return Calibration(rows, tuple(files))
 
@@ -254,7 +259,7 @@ def save(rows: Sequence[dict[str, Any]], out: Path) -> list[Path]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``python -m riskenv.calibrate``."""
-    from riskenv.cli import _alpha_arg, _count_arg
+    from riskenv.cli import _alpha_arg, _count_arg, _setting_arg
 
     p = argparse.ArgumentParser(
         prog="python -m riskenv.calibrate",
@@ -282,6 +287,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--episodes", type=_count_arg("episodes"), default=100, metavar="K", help="default 100"
     )
+    p.add_argument(
+        "--option",
+        action="append",
+        type=_setting_arg("--option"),
+        metavar="KEY=VALUE",
+        dest="policy_options",
+        help="a policy option (repeatable), for the policies "
+        "that take it, e.g. --option 'belief={model=\"cv\"}' for the paper's filter",
+    )
     p.add_argument("--workers", type=_count_arg("workers"), metavar="N")
     p.add_argument("--backend", choices=BACKENDS, default="local")
     p.add_argument("--address", metavar="ADDR")
@@ -294,6 +308,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """The command line; returns the exit code (2 on bad arguments)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    from riskenv.cli import _settings
+
+    options = _settings(parser, "--option", args.policy_options)
     try:
         result = run(
             args.policy,
@@ -301,6 +318,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.scenario,
             args.seed,
             args.episodes,
+            options=options,
             workers=args.workers,
             backend=args.backend,
             address=args.address,

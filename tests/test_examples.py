@@ -153,7 +153,7 @@ def test_custom_policy_runs_by_itself_from_anywhere_and_prints_its_comparison(tm
     rows = [line.split("|")[1:6] for line in done.stdout.splitlines()[2:]]
     assert [[c.strip() for c in r] for r in rows] == [
         ["MyPolicy", "paper-3r2o", "–", "50%", "2"],
-        ["rvo", "paper-3r2o", "–", "50%", "2"],
+        ["rvo", "paper-3r2o", "–", "100%", "2"],
         ["random", "paper-3r2o", "–", "0%", "2"],
     ]
 
