@@ -228,7 +228,10 @@ def min_distance(p, v, tau):
         ({"max_neighbors": 2.5}, r"ORCA max_neighbors must be an integer >= 1, got 2.5"),
         ({"neighbor_dist": -2.0}, r"ORCA neighbor_dist must be a number > 0, got -2.0"),
         ({"perturbation": -0.1}, r"ORCA perturbation must be a number >= 0, got -0.1"),
-        ({"belief": "nope"}, r"ORCA belief must be a BeliefConfig or a mapping of its fields, got 'nope'"),
+        (
+            {"belief": "nope"},
+            r"ORCA belief must be a BeliefConfig or a mapping of its fields, got 'nope'",
+        ),
         ({"belief": {"modl": "cv"}}, r"ORCA belief: unknown field\(s\) 'modl'; fields are: "),
         ({"horizon": 2.0}, r"unknown ORCAPolicy option\(s\) 'horizon'; options are: belief"),
     ],
