@@ -39,6 +39,10 @@ _BLAS = ThreadpoolController()
 (measured here: 55 ms instead of 0.8 ms per solve), so planning pins BLAS to one thread."""
 
 
+WARM_STARTS = ("shifted", "goal", "stop")
+"""The starts a solve may run from (:attr:`MPCConfig.warm_starts`)."""
+
+
 @dataclass(frozen=True)
 class MPCConfig:
     """Settings of the MPC; defaults are the paper's (α 0.95, N 8, 18 iterations).
@@ -58,6 +62,13 @@ class MPCConfig:
         solver: one of ``SOLVERS`` (:mod:`controllers.solver`): ``"newton"``, the
             compiled projected Newton (the default: the faster at equal cost,
             ``benchmarks/bench_solver.py``), or ``"scipy"``, the paper's L-BFGS-B.
+        warm_starts: the starts each solve runs from, the lowest cost winning, from
+            ``WARM_STARTS``: ``"shifted"`` (the last plan shifted one step, the paper's
+            only start), ``"goal"`` (straight at the goal at v_max) and ``"stop"``
+            (standing still). Beyond the paper: from its one start, a robot caught
+            between two obstacles it cannot pass between keeps the detour it began
+            (paper-3r2o seed 7 at α 0.99 took 18 s instead of 8.6 s); the other starts
+            find the way round behind them. The solve time counts every start.
     """
 
     alpha: float = 0.95
@@ -68,8 +79,20 @@ class MPCConfig:
     weights: CostWeights = field(default_factory=CostWeights)
     belief: BeliefConfig = field(default_factory=BeliefConfig)
     solver: str = DEFAULT_SOLVER
+    warm_starts: tuple[str, ...] = WARM_STARTS
 
     def __post_init__(self) -> None:
+        starts = self.warm_starts
+        starts = (starts,) if isinstance(starts, str) else tuple(starts)
+        if (
+            not starts
+            or any(s not in WARM_STARTS for s in starts)
+            or len(set(starts)) < len(starts)
+        ):
+            raise ValueError(
+                f"MPC warm_starts must be distinct names from {WARM_STARTS}, got {self.warm_starts!r}"
+            )
+        object.__setattr__(self, "warm_starts", starts)
         kappa(self.alpha)  # raises "alpha must lie in (0, 1), got …"
         for key in ("horizon", "max_iterations"):
             value = getattr(self, key)
@@ -110,6 +133,19 @@ def _inflation(kind: str, alpha: float, radii: dict[str, float]) -> Any:
         return functools.partial(ellipse_inflation, alpha=alpha, **radii)
     base = radii["robot_radius"] + radii["obstacle_radius"] + B_OBS  # "mean": no κ(α)·σ term
     return lambda covs: (np.full(covs.shape[:-2], base), None)
+
+
+def _warm_start(
+    name: str, shifted: np.ndarray, problem: PlanningProblem, v_max: float
+) -> np.ndarray:
+    """The commands (N, 2) a solve starts from (:attr:`MPCConfig.warm_starts`)."""
+    if name == "shifted":
+        return shifted
+    if name == "stop":
+        return np.zeros_like(shifted)
+    to_goal = problem.goal - problem.position
+    scale = v_max / max(float(np.abs(to_goal).max()), 1e-12)  # the faster axis at v_max
+    return np.tile(to_goal * min(scale, 1.0 / problem.dt), (len(shifted), 1))
 
 
 class RiskBoundedMPC:
@@ -241,22 +277,31 @@ class RiskBoundedMPC:
         return dataclasses.replace(w, goal=w.goal * scale, terminal=w.terminal * scale)
 
     def _solve(self, i: int, problem: PlanningProblem) -> np.ndarray:
-        """Minimise from the warm start with :func:`controllers.solver.solve`; on failure
-        fall back to the shifted plan (or stop, if that is not finite) and count it."""
+        """Minimise from each warm start with :func:`controllers.solver.solve` and keep
+        the lowest cost; if every start fails, fall back to the shifted plan (or stop,
+        if that is not finite) and count a failure. Iterations and evaluations add up
+        over the starts; the outcome is the winner's."""
         shifted = np.vstack([self._plans[i][1:], self._plans[i][-1:]])
         if not np.all(np.isfinite(shifted)):
             shifted = np.zeros_like(shifted)
         cfg, start = self.config, time.perf_counter()
-        result = solve(
-            problem, self._weights(problem), shifted, v_max=self._scenario.v_max,
-            solver=cfg.solver, max_iterations=cfg.max_iterations,
-        )  # fmt: skip
+        weights, v_max = self._weights(problem), self._scenario.v_max
+        best, iterations, evaluations = None, 0, 0
+        for name in cfg.warm_starts:
+            result = solve(
+                problem, weights, _warm_start(name, shifted, problem, v_max), v_max=v_max,
+                solver=cfg.solver, max_iterations=cfg.max_iterations,
+            )  # fmt: skip
+            iterations += result.iterations
+            evaluations += result.evaluations
+            if result.outcome != "failed" and (best is None or result.cost < best.cost):
+                best = result
         self._solve_times.append(time.perf_counter() - start)
-        self._iterations.append(result.iterations)
-        self._evaluations.append(result.evaluations)
-        self._outcomes.append(result.outcome)
-        if result.outcome != "failed":
-            return result.commands
+        self._iterations.append(iterations)
+        self._evaluations.append(evaluations)
+        self._outcomes.append(best.outcome if best is not None else "failed")
+        if best is not None:
+            return best.commands
         self._failures += 1
         return shifted
 
