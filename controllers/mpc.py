@@ -90,7 +90,8 @@ class MPCConfig:
             or len(set(starts)) < len(starts)
         ):
             raise ValueError(
-                f"MPC warm_starts must be distinct names from {WARM_STARTS}, got {self.warm_starts!r}"
+                f"MPC warm_starts must be distinct names from {WARM_STARTS}, "
+                f"got {self.warm_starts!r}"
             )
         object.__setattr__(self, "warm_starts", starts)
         kappa(self.alpha)  # raises "alpha must lie in (0, 1), got …"
