@@ -62,13 +62,15 @@ class MPCConfig:
         solver: one of ``SOLVERS`` (:mod:`controllers.solver`): ``"newton"``, the
             compiled projected Newton (the default: the faster at equal cost,
             ``benchmarks/bench_solver.py``), or ``"scipy"``, the paper's L-BFGS-B.
-        warm_starts: the starts each solve runs from, the lowest cost winning, from
+        warm_starts: the starts a solve runs from, the lowest cost winning, from
             ``WARM_STARTS``: ``"shifted"`` (the last plan shifted one step, the paper's
             only start), ``"goal"`` (straight at the goal at v_max) and ``"stop"``
             (standing still). Beyond the paper: from its one start, a robot caught
             between two obstacles it cannot pass between keeps the detour it began
             (paper-3r2o seed 7 at α 0.99 took 18 s instead of 8.6 s); the other starts
-            find the way round behind them. The solve time counts every start.
+            find the way round behind them. The starts after the first run only when
+            its solution pays a penalty (without one it is already the global minimum);
+            the solve time counts every start.
     """
 
     alpha: float = 0.95
@@ -134,6 +136,14 @@ def _inflation(kind: str, alpha: float, radii: dict[str, float]) -> Any:
         return functools.partial(ellipse_inflation, alpha=alpha, **radii)
     base = radii["robot_radius"] + radii["obstacle_radius"] + B_OBS  # "mean": no κ(α)·σ term
     return lambda covs: (np.full(covs.shape[:-2], base), None)
+
+
+def _penalised(result: Any, problem: PlanningProblem, weights: CostWeights) -> bool:
+    """Whether a solution pays any collision or wall penalty. Without one, its cost is
+    that of the convex rest (goal, effort, smoothness), which lower-bounds the whole
+    cost everywhere, so another start cannot do better."""
+    free = dataclasses.replace(weights, obstacle=0.0, robot=0.0, wall=0.0)
+    return result.cost > cost_and_gradient(result.commands, problem, free)[0] + 1e-12
 
 
 def _warm_start(
@@ -288,7 +298,9 @@ class RiskBoundedMPC:
         cfg, start = self.config, time.perf_counter()
         weights, v_max = self._weights(problem), self._scenario.v_max
         best, iterations, evaluations = None, 0, 0
-        for name in cfg.warm_starts:
+        for n, name in enumerate(cfg.warm_starts):
+            if n and best is not None and not _penalised(best, problem, weights):
+                break  # clear of every penalty: the convex rest's minimum, the global one
             result = solve(
                 problem, weights, _warm_start(name, shifted, problem, v_max), v_max=v_max,
                 solver=cfg.solver, max_iterations=cfg.max_iterations,
