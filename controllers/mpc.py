@@ -70,7 +70,8 @@ class MPCConfig:
             (paper-3r2o seed 7 at α 0.99 took 18 s instead of 8.6 s); the other starts
             find the way round behind them. The starts after the first run only when
             its solution pays a penalty (without one it is already the global minimum);
-            the solve time counts every start.
+            the solve time, iterations and evaluations count every start (at most
+            ``max_iterations`` each).
     """
 
     alpha: float = 0.95

@@ -9,6 +9,7 @@ import controllers.solver as solver_module
 import riskenv
 from controllers import SOLVERS, CostWeights, MPCConfig, RiskBoundedMPC
 from riskenv import registry
+from riskenv.episodes import EpisodeTask, run_episode
 
 
 def run(env, policy, seed):
@@ -104,7 +105,8 @@ def test_closed_loop_on_paper_3r2o_succeeds_without_collisions_and_replays():
     assert len(stats["solve_times_s"]) == len(stats["iterations"]) == n_solves
     assert len(stats["solve_outcomes"]) == n_solves and "failed" not in stats["solve_outcomes"]
     assert set(stats["solve_outcomes"]) <= {"converged", "iteration cap", "stalled"}
-    assert max(stats["iterations"]) <= 18 and sum(stats["iterations"]) > 0  # the paper's cap
+    # the paper's cap of 18 per start, for each of the three warm starts
+    assert max(stats["iterations"]) <= 18 * 3 and sum(stats["iterations"]) > 0
     second, actions_b = run(env, RiskBoundedMPC(), seed=7)
     np.testing.assert_equal(first.as_dict(), second.as_dict())
     for a, b in zip(actions_a, actions_b, strict=True):
@@ -155,8 +157,9 @@ def test_the_solver_option_picks_the_solver_and_both_close_the_loop(monkeypatch)
         metrics, actions = run(env, policy, seed=7)
         stats = policy.statistics()
         assert metrics.collisions == 0 and stats["solver_failures"] == 0
-        assert set(calls) == {solver} and len(calls) == sum(len(a) for a in actions)
-        assert len(stats["evaluations"]) == len(calls)
+        solves = sum(len(a) for a in actions)  # one to three starts per solve
+        assert set(calls) == {solver} and solves <= len(calls) <= 3 * solves
+        assert len(stats["evaluations"]) == solves
         assert all(e >= i for e, i in zip(stats["evaluations"], stats["iterations"], strict=True))
         calls.clear()
     assert MPCConfig().solver == "newton"
@@ -176,3 +179,40 @@ def test_it_offers_inflated_discs_and_planned_paths():
     assert all(len(p.points) == 8 for p in paths)
     with pytest.raises(RuntimeError, match=r"call reset\(env\) before act\(\)"):
         RiskBoundedMPC().act(obs)
+
+
+@pytest.mark.parametrize("starts", [(), ("shifted", "shifted"), ("nope",), ("goal", "sideways")])
+def test_bad_warm_starts_are_named(starts):
+    with pytest.raises(
+        ValueError,
+        match=r"MPC warm_starts must be distinct names from \('shifted', 'goal', 'stop'\)",
+    ):
+        MPCConfig(warm_starts=starts)
+
+
+def test_one_warm_start_may_be_given_by_name():
+    assert MPCConfig(warm_starts="goal").warm_starts == ("goal",)
+    assert MPCConfig().warm_starts == ("shifted", "goal", "stop")
+
+
+def _episode(scenario, seed, **options):
+    task = EpisodeTask("mpc", 0.99, scenario, seed, options=tuple(options.items()))
+    return run_episode(task)
+
+
+def test_without_a_penalty_the_other_starts_are_skipped():
+    """Free space: the first start's solution is the global minimum, so the default
+    runs exactly as the paper's single start, solve for solve."""
+    sc = riskenv.Scenario(n_robots=1, n_obstacles=0, max_steps=40)
+    default, single = _episode(sc, 3), _episode(sc, 3, warm_starts=("shifted",))
+    assert default.record.success and single.record.success
+    np.testing.assert_array_equal(default.trajectory["robots"], single.trajectory["robots"])
+
+
+def test_the_other_starts_find_the_way_round_two_obstacles():
+    """paper-3r2o seed 7 at α 0.99: from its one start robot_2 keeps a detour round the
+    top of the room (18 s); with the goal and stop starts it passes behind the obstacles."""
+    sc = riskenv.scenarios.get("paper-3r2o")
+    default, single = _episode(sc, 7), _episode(sc, 7, warm_starts=("shifted",))
+    assert default.record.success and single.record.success
+    assert default.record.time_to_finish_s <= 10.0 < single.record.time_to_finish_s
