@@ -25,6 +25,7 @@ from threadpoolctl import ThreadpoolController
 from controllers.belief import BeliefConfig, ObstacleBelief
 from controllers.cost import CostWeights, PlanningProblem, cost_and_gradient, rollout
 from controllers.risk import B_OBS, ellipse_inflation, kappa, r_rr, r_safe
+from controllers.safety import SafetyConfig, SafetyGuard, resolve
 from controllers.solver import DEFAULT_SOLVER, SOLVERS, SolveResult, solve
 from riskenv import Circle, Polyline
 from riskenv.checks import is_integer, is_number
@@ -58,6 +59,7 @@ class MPCConfig:
         solver: one of ``SOLVERS`` (:mod:`controllers.solver`): ``"newton"``, the
             compiled projected Newton (the default: the faster at equal cost,
             ``benchmarks/bench_solver.py``), or ``"scipy"``, the paper's L-BFGS-B.
+        safety: the hard check of each first step (:mod:`controllers.safety`).
     """
 
     alpha: float = 0.95
@@ -68,6 +70,7 @@ class MPCConfig:
     weights: CostWeights = field(default_factory=CostWeights)
     belief: BeliefConfig = field(default_factory=BeliefConfig)
     solver: str = DEFAULT_SOLVER
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
 
     def __post_init__(self) -> None:
         kappa(self.alpha)  # raises "alpha must lie in (0, 1), got …"
@@ -83,7 +86,9 @@ class MPCConfig:
         margin = self.wall_margin
         if not (is_number(margin) and margin >= 0):
             raise ValueError(f"MPC wall_margin must be a number >= 0, got {margin!r}")
-        for key, kind in (("weights", CostWeights), ("belief", BeliefConfig)):
+        for key, kind in (
+            ("weights", CostWeights), ("belief", BeliefConfig), ("safety", SafetyConfig),
+        ):  # fmt: skip
             if not isinstance(getattr(self, key), kind):
                 raise ValueError(f"MPC {key} must be a {kind.__name__}, got {getattr(self, key)!r}")
 
@@ -157,6 +162,7 @@ class RiskBoundedMPC:
         self._failures = 0
         self._drawn: tuple = ()
         self._predictions: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._guard = SafetyGuard(cfg.safety, sc) if cfg.safety.enabled else None
 
     def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """One control cycle: sequential planning in index order; first commands out."""
@@ -171,24 +177,43 @@ class RiskBoundedMPC:
         for k in range(len(self._paths)):
             if k not in live:
                 self._paths[k] = None  # finished (parked): predicted from its observed state
+        seen = {a: self._layout.decode(np.asarray(observations[a], dtype=float)) for a in order}
+        if self._guard is not None:
+            self._begin_check(int(order[0].rsplit("_", 1)[1]), seen[order[0]], live)
         planned: set[int] = set()
         actions = {}
         self._predictions = {}
         for agent in order:
             i = int(agent.rsplit("_", 1)[1])
-            seen = self._layout.decode(np.asarray(observations[agent], dtype=float))
-            problem = self._problem(i, seen, planned)
+            problem = self._problem(i, seen[agent], planned)
             if not planned:  # the first robot's R_safe discs are the ones drawn (Fig. 2)
                 self._drawn = tuple(
                     Circle((float(c[0]), float(c[1])), float(r))
                     for c, r in zip(problem.obstacle_means[0], problem.r_safe[0], strict=True)
                 )
+            shifted = np.vstack([self._plans[i][1:], self._plans[i][-1:]])
             commands = self._solve(i, problem)
+            if self._guard is not None:  # the hard check of the first step (issue 12)
+                commands = self._guard.filter(
+                    i, problem, commands, shifted, self._weights(problem),
+                    lambda start, w, p=problem: resolve(
+                        p, start, w, v_max=self._scenario.v_max, solver=self.config.solver,
+                        max_iterations=self.config.max_iterations,
+                    ),
+                )  # fmt: skip
             self._plans[i], self._last[i] = commands, commands[0]
             self._paths[i] = rollout(commands, problem)
             planned.add(i)
             actions[agent] = commands[0].astype(np.float32)
         return actions
+
+    def _begin_check(self, first: int, seen: Any, live: set[int]) -> None:
+        """Start the cycle's safety check from one robot's view of the whole team: every
+        robot's position and mean velocity, from the same observation."""
+        positions = np.insert(seen.other_positions, first, seen.position, axis=0)
+        velocities = np.insert(seen.other_velocities, first, seen.velocity, axis=0)
+        mask = np.isin(np.arange(len(positions)), sorted(live))
+        self._guard.begin(positions, velocities, mask)
 
     # --------------------------------------------------------------------- planning
 
@@ -264,13 +289,18 @@ class RiskBoundedMPC:
 
     def statistics(self) -> dict[str, Any]:
         """Per solve: wall time (s), iterations, evaluations and outcome (see
-        :class:`controllers.solver.SolveResult`); and the number of solver failures."""
+        :class:`controllers.solver.SolveResult`); the number of solver failures; and the
+        safety check's counts and times (:meth:`controllers.safety.SafetyGuard.statistics`;
+        0 interventions when it is off)."""
+        guard = self._guard.statistics() if self._guard is not None else {}
         return {
             "solve_times_s": list(self._solve_times),
             "iterations": list(self._iterations),
             "evaluations": list(self._evaluations),
             "solve_outcomes": list(self._outcomes),
             "solver_failures": self._failures,
+            "safety_interventions": 0,
+            **guard,
         }
 
     def obstacle_predictions(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
