@@ -309,11 +309,13 @@ class SafetyGuard:
         self._cycle = -1
         self.events: list[tuple[int, int, str]] = []  # (cycle, robot, resolution)
         self.obstacle_reports = self.unavoidable = 0
-        self.check_times: list[float] = []
-        self.escalation_times: list[float] = []
+        self.begin_times: list[float] = []  # per cycle
+        self.check_times: list[float] = []  # per robot and cycle without a violation
+        self.escalation_times: list[float] = []  # per intervention
 
     def begin(self, positions: np.ndarray, velocities: np.ndarray, live: np.ndarray) -> None:
         """Start a cycle: (n, 2) positions (m), observed mean velocities (m/s), live mask."""
+        start = time.perf_counter()
         coasts = coast_velocity(velocities, self._coasts, self._substeps)
         self._coasts = np.where(np.asarray(live)[:, None], coasts, 0.0)  # parked: static
         self._cycle += 1
@@ -321,6 +323,7 @@ class SafetyGuard:
             positions, self._coasts, dt=self._dt, substeps=self._substeps,
             distance=self._distance, lower=self._lower, upper=self._upper,
         )  # fmt: skip
+        self.begin_times.append(time.perf_counter() - start)
 
     def filter(
         self,
@@ -377,7 +380,8 @@ class SafetyGuard:
 
     def statistics(self) -> dict[str, Any]:
         """Interventions (one per robot and cycle whose solution failed the check), how
-        each ended, the obstacle reports and the check's wall times (s)."""
+        each ended, the obstacle reports and the wall times (s) of each cycle's set-up,
+        of each check that passed and of each escalation."""
         ends = Counter(name for *_, name in self.events)
         return {
             "safety_interventions": len(self.events),
@@ -385,6 +389,7 @@ class SafetyGuard:
             "safety_events": list(self.events),
             "obstacle_reports": self.obstacle_reports,
             "unavoidable": self.unavoidable,
+            "safety_begin_times_s": list(self.begin_times),
             "safety_check_times_s": list(self.check_times),
             "safety_escalation_times_s": list(self.escalation_times),
         }
