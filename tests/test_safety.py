@@ -25,7 +25,7 @@ DT, N_SUB, R = 0.2, 8, 0.25
 H = DT / N_SUB
 LIMIT = 2 * R + SafetyConfig().contact_margin  # 0.53 m
 INSET = R + SafetyConfig().wall_margin  # 0.27 m
-BOUNDS = [(-1.0, 1.0)] * 16
+SOLVE = {"v_max": 1.0, "solver": "newton", "max_iterations": 18}
 
 
 def scenario(n_robots):
@@ -105,7 +105,7 @@ def test_the_coast_estimate_matches_the_physics_bodies():
 def test_a_step_inside_r_rr_is_caught_and_the_applied_one_is_safe():
     guard = guard_for([(2.0, 5.0), (2.65, 5.0)], [(0, 0), (0, 0)], live=[True, False])
     prob = problem(np.array([2.0, 5.0]), np.array([8.0, 5.0]))
-    blind = resolve(prob, np.zeros((8, 2)), CostWeights(), BOUNDS, 18)  # robot 1 unseen
+    blind = resolve(prob, np.zeros((8, 2)), CostWeights(), **SOLVE)  # robot 1 unseen
     assert np.hypot(*([2.0, 5.0] + DT * blind[0] - np.array([2.65, 5.0]))) < 2 * R  # contact
     assert not guard.team.safe(0, blind[0])
     applied = guard.filter(0, prob, blind, blind, CostWeights(), lambda s, w: None)
@@ -118,10 +118,10 @@ def test_a_step_inside_r_rr_is_caught_and_the_applied_one_is_safe():
 def test_a_step_past_the_wall_is_caught_and_the_applied_one_is_safe():
     guard = guard_for([(9.6, 5.0)], [(0.0, 0.0)])
     prob = problem(np.array([9.6, 5.0]), np.array([12.0, 5.0]))
-    blind = resolve(prob, np.zeros((8, 2)), CostWeights(wall=0.0), BOUNDS, 18)
+    blind = resolve(prob, np.zeros((8, 2)), CostWeights(wall=0.0), **SOLVE)
     assert 9.6 + DT * blind[0, 0] > 10.0 - INSET
     applied = guard.filter(
-        0, prob, blind, blind, CostWeights(), lambda s, w: resolve(prob, s, w, BOUNDS, 18)
+        0, prob, blind, blind, CostWeights(), lambda s, w: resolve(prob, s, w, **SOLVE)
     )
     path = sampled_path(np.array([9.6, 5.0]), np.zeros(2), applied[0])
     assert path[:, 0].max() <= 10.0 - INSET + 1e-9 and applied[0, 0] > 0
