@@ -31,7 +31,6 @@ contain its stop path. Every robot's path therefore stays outside contact.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -265,11 +264,20 @@ def obstacle_clearance(problem: PlanningProblem, command: np.ndarray) -> float:
     """Smallest d − R_safe (m) of the step's end p_1 to the belief's predicted means μ_1
     (the cost's distance, elliptical under the ``"ellipse"`` inflation); inf without
     obstacles."""
-    if not problem.r_safe.shape[1]:
-        return math.inf
-    e = problem.position + problem.dt * np.asarray(command) - problem.obstacle_means[0]
-    d = np.sqrt(np.einsum("mi,mij,mj->m", e, problem.obstacle_metric[0], e))
-    return float((d - problem.r_safe[0]).min())
+    end = problem.position + problem.dt * np.asarray(command, dtype=float)
+    return _clearance(end, problem.obstacle_means[0], problem.obstacle_metric[0], problem.r_safe[0])
+
+
+@njit(cache=True)
+def _clearance(p, means, metric, r_safe):
+    """min over obstacles j of sqrt(eᵀ G_j e) − R_safe_j, e = p − μ_j; inf for none."""
+    best = np.inf
+    for j in range(means.shape[0]):
+        ex, ey = p[0] - means[j, 0], p[1] - means[j, 1]
+        gx = metric[j, 0, 0] * ex + metric[j, 0, 1] * ey
+        gy = metric[j, 1, 0] * ex + metric[j, 1, 1] * ey
+        best = min(best, np.sqrt(max(ex * gx + ey * gy, 0.0)) - r_safe[j])
+    return best
 
 
 def _applied(commands: np.ndarray) -> np.ndarray:

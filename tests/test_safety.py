@@ -16,6 +16,7 @@ from controllers.safety import (
     SafetyGuard,
     TeamCheck,
     coast_velocity,
+    obstacle_clearance,
     polyline_distance,
     resolve,
     step_path,
@@ -336,3 +337,31 @@ def test_team_check_limits_are_symmetric_and_never_above_the_contact_limit():
         distance=LIMIT, lower=np.full(2, INSET), upper=np.full(2, 10 - INSET),
     )  # fmt: skip
     assert np.array_equal(team.limits, team.limits.T) and (team.limits <= LIMIT).all()
+
+
+def obstacle_problem(position, obstacle, r_safe=0.9):
+    return PlanningProblem(
+        position=position, goal=np.array([8.0, 5.0]), last_command=np.zeros(2), dt=DT,
+        obstacle_means=np.tile(obstacle, (8, 1, 1)), r_safe=np.full((8, 1), r_safe),
+        others=np.zeros((0, 8, 2)), r_rr=0.6, lower=np.full(2, 0.3), upper=np.full(2, 9.7),
+    )  # fmt: skip
+
+
+def test_obstacles_are_reported_not_blocked_and_unavoidable_is_counted_apart():
+    assert obstacle_clearance(
+        obstacle_problem(np.array([2.0, 5.0]), [[3.0, 5.0]]), np.array([1.0, 0.0])
+    ) == pytest.approx(0.8 - 0.9)  # p_1 = (2.2, 5) is 0.8 m from μ_1, R_safe 0.9
+    guard = guard_for([(2.0, 5.0)], [(0.0, 0.0)])
+    east = np.tile([1.0, 0.0], (8, 1))
+    ahead = obstacle_problem(np.array([2.0, 5.0]), [[3.0, 5.0]])  # stopping keeps R_safe
+    applied = guard.filter(0, ahead, east, east, CostWeights(), lambda s, w: None)
+    assert np.array_equal(applied[0], [1.0, 0.0])  # a report, not a block
+    guard.begin(np.array([[2.2, 5.0]]), np.array([[1.0, 0.0]]), np.ones(1, bool))
+    on_top = obstacle_problem(np.array([2.2, 5.0]), [[2.4, 5.0]])  # nothing keeps R_safe
+    guard.filter(0, on_top, east, east, CostWeights(), lambda s, w: None)
+    stats = guard.statistics()
+    assert (stats["obstacle_reports"], stats["unavoidable"], stats["safety_interventions"]) == (
+        2,
+        1,
+        0,
+    )
