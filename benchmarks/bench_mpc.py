@@ -13,9 +13,10 @@ breakdown of the team cycle of random-50r50o with the default solver: belief upd
 and prediction, inflation, predicting the others, building the problem, the solve,
 and the rest (decoding observations, the rollout, the BLAS limit), once with the
 belief's batched filters (the default) and once with filterpy's, one per obstacle.
-``check``: the safety check (issue 12) when nothing is violated, ms per solve (one
-passing check plus its share of the cycle's set-up), and as a share of each solver's
-mean solve in the same run (target: at most 10% of the scipy solve, today's).
+``check``: the safety check (issue 12) when nothing is violated, ms per solve (the
+median passing check plus its share of the median cycle set-up), and as a share of
+each solver's mean solve in the same run (target: at most 10% of the scipy solve,
+today's).
 """
 
 from __future__ import annotations
@@ -55,15 +56,19 @@ def episode(name: str, alpha: float, seed: int, solver: str, steps: int | None) 
     stats = policy.statistics()
     solves, cycle = 1e3 * np.array(stats["solve_times_s"]), 1e3 * np.array(cycles)
     # the safety check when nothing is violated: one passing check + its share of the
-    # cycle's set-up (issue 12: at most 10% of the mean solve)
-    begin = np.sum(stats["safety_begin_times_s"]) / len(solves)
+    # cycle's set-up (issue 12: at most 10% of the mean solve); medians, since one
+    # pause of the shared machine outweighs a thousand 20 µs checks in a mean
+    share = len(stats["safety_begin_times_s"]) / len(solves)  # set-ups per solve
+    check = np.median(stats["safety_check_times_s"]) + share * np.median(
+        stats["safety_begin_times_s"]
+    )
     return {
         "solves": int(solves.size),
         "mean_solve_ms": float(solves.mean()),
         "p95_solve_ms": float(np.percentile(solves, 95)),
         "mean_iterations": float(np.mean(stats["iterations"])),
         "mean_evaluations": float(np.mean(stats["evaluations"])),
-        "mean_check_ms": float(1e3 * (np.mean(stats["safety_check_times_s"]) + begin)),
+        "check_ms": float(1e3 * check),
         "safety_interventions": int(stats["safety_interventions"]),
         "mean_cycle_ms": float(cycle.mean()),
         "p95_cycle_ms": float(np.percentile(cycle, 95)),
@@ -143,8 +148,8 @@ def print_row(row: dict) -> None:
         f"{ref['mean_solve_ms']:>8.3f}{ref['p95_solve_ms']:>8.3f}{ref['mean_iterations']:>6.1f}"
         f"{ref['mean_solve_ms'] / new['mean_solve_ms']:>7.1f}x"
         f"{new['mean_cycle_ms']:>9.2f}{ref['mean_cycle_ms']:>9.2f}"
-        f"{new['mean_check_ms']:>8.3f}{100 * new['mean_check_ms'] / new['mean_solve_ms']:>7.0f}%"
-        f"{100 * ref['mean_check_ms'] / ref['mean_solve_ms']:>7.0f}%"
+        f"{new['check_ms']:>8.3f}{100 * new['check_ms'] / new['mean_solve_ms']:>7.0f}%"
+        f"{100 * ref['check_ms'] / ref['mean_solve_ms']:>7.0f}%"
     )
 
 

@@ -64,6 +64,17 @@ def test_custom_policy_loads_by_module_path_and_drives():
     assert np.all(env.simulation.distance < start - 3.0)  # it makes its way to the goals
 
 
+def test_bench_deviation_prints_the_steps_and_writes_json(tmp_path):
+    out = tmp_path / "deviation.json"
+    done = run("benchmarks/bench_deviation.py", "--scenario", "paper-3r2o", "--episodes", "1",
+               "--out", str(out))  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["step"] for r in rows] == list(range(2, 9))
+    assert all(0 <= r["median_m"] <= r["p95_m"] <= r["max_m"] for r in rows)
+    assert run("benchmarks/bench_deviation.py", "--episodes", "0").returncode == 2
+
+
 def test_bench_mpc_prints_both_solvers_and_the_breakdown_and_writes_json(tmp_path):
     out = tmp_path / "mpc.json"
     args = ("--max-steps", "3", "--repeats", "1", "--team-steps", "2", "--out", str(out))
@@ -79,6 +90,7 @@ def test_bench_mpc_prints_both_solvers_and_the_breakdown_and_writes_json(tmp_pat
         steps = 2 if r["robots"] == 50 else 3
         for solver in ("newton", "scipy"):
             assert r[solver]["mean_solve_ms"] > 0 and r[solver]["solves"] == steps * r["robots"]
+            assert r[solver]["check_ms"] > 0 and r[solver]["safety_interventions"] >= 0
     for parts in result["team_breakdown_ms"].values():
         assert sum(v for k, v in parts.items() if k != "cycle") == pytest.approx(parts["cycle"])
     assert "belief update" in done.stdout and "random-50r50o" in done.stdout
