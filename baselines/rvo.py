@@ -275,13 +275,26 @@ class ORCAPolicy:
         }
 
     def obstacle_predictions(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Each robot of the last :meth:`act`: its belief propagated over the obstacles'
-        time horizon τ, ⌈τ/Δt⌉ steps (:func:`riskenv.policy.obstacle_predictions`);
-        ORCA's velocity obstacles assume that constant-velocity motion over τ."""
+        """What each robot of the last :meth:`act` plans with, over the obstacles' time
+        horizon τ in ⌈τ/Δt⌉ steps (:func:`riskenv.policy.obstacle_predictions`): ORCA's
+        velocity obstacles move the belief's mean at its mean velocity, μ + kΔt·v, and
+        rvo-risk inflates them by the *current* covariance, so that is the covariance
+        of every step."""
         if self._scenario is None or not self._scenario.n_obstacles:
             return {}
-        steps = max(1, math.ceil(self.config.time_horizon_obstacles / self._scenario.dt - 1e-9))
-        return {a: self._beliefs[self._index[a]].predict(steps) for a in self._live}
+        dt = self._scenario.dt
+        steps = max(1, math.ceil(self.config.time_horizon_obstacles / dt - 1e-9))
+        k = np.arange(1, steps + 1)[:, None, None] * dt
+        out = {}
+        for agent in self._live:
+            belief = self._beliefs[self._index[agent]]
+            state = belief.state
+            means = state[None, :, :2] + k * state[None, :, 2:]
+            out[agent] = (
+                means,
+                np.broadcast_to(belief.covariance, (steps, *belief.covariance.shape)).copy(),
+            )
+        return out
 
     def overlays(self) -> tuple[Circle, ...]:
         """The first live robot's obstacle discs (belief mean, combined radius) last cycle."""

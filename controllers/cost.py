@@ -175,9 +175,13 @@ class PlanningProblem:
         g = self.obstacle_metric
         det = g[..., 0, 0] * g[..., 1, 1] - g[..., 0, 1] * g[..., 1, 0]
         off, back = g[..., 0, 1], g[..., 1, 0]  # np.allclose(G, Gᵀ) on the off-diagonal, cheaper
-        symmetric = (np.abs(off - back) <= 1e-8 + 1e-5 * np.abs(back)).all()
-        if not (symmetric and (g[..., 0, 0] > 0).all() and (det > 0).all()):
-            raise ValueError("obstacle_metric must hold symmetric positive definite 2x2 matrices")
+        good = (np.abs(off - back) <= 1e-8 + 1e-5 * np.abs(back)) & (g[..., 0, 0] > 0) & (det > 0)
+        if not good.all():
+            step, obstacle = (int(v) for v in np.argwhere(~good)[0])
+            raise ValueError(
+                "obstacle_metric must hold symmetric positive definite 2x2 matrices, got "
+                f"{g[step, obstacle].tolist()} at step {step}, obstacle {obstacle}"
+            )
 
 
 _ARRAYS = tuple(f.name for f in fields(PlanningProblem) if f.name not in ("dt", "r_rr"))

@@ -69,8 +69,8 @@ class MPCConfig:
             (standing still). Beyond the paper: from its one start, a robot caught
             between two obstacles it cannot pass between keeps the detour it began
             (paper-3r2o seed 7 at α 0.99 took 18 s instead of 8.6 s); the other starts
-            find the way round behind them. The starts after the first run only when
-            its solution pays a penalty (without one it is already the global minimum);
+            find the way round behind them. The starts after the first are skipped
+            when it converged clear of every penalty (then it is the global minimum);
             the solve time, iterations and evaluations count every start (at most
             ``max_iterations`` each).
         safety: the hard check of each first step (:mod:`controllers.safety`).
@@ -147,7 +147,7 @@ def _inflation(kind: str, alpha: float, radii: dict[str, float]) -> Any:
 def _penalised(result: Any, problem: PlanningProblem, weights: CostWeights) -> bool:
     """Whether a solution pays any collision or wall penalty. Without one, its cost is
     that of the convex rest (goal, effort, smoothness), which lower-bounds the whole
-    cost everywhere, so another start cannot do better."""
+    cost everywhere; so if the solve converged, another start cannot do better."""
     free = dataclasses.replace(weights, obstacle=0.0, robot=0.0, wall=0.0)
     return result.cost > cost_and_gradient(result.commands, problem, free)[0] + 1e-12
 
@@ -325,8 +325,9 @@ class RiskBoundedMPC:
         weights, v_max = self._weights(problem), self._scenario.v_max
         best, iterations, evaluations = None, 0, 0
         for n, name in enumerate(cfg.warm_starts):
-            if n and best is not None and not _penalised(best, problem, weights):
-                break  # clear of every penalty: the convex rest's minimum, the global one
+            converged = best is not None and best.outcome == "converged"
+            if n and converged and not _penalised(best, problem, weights):
+                break  # converged clear of every penalty: the global minimum
             result = solve(
                 problem, weights, _warm_start(name, shifted, problem, v_max), v_max=v_max,
                 solver=cfg.solver, max_iterations=cfg.max_iterations,

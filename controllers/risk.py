@@ -85,9 +85,11 @@ def ellipse_inflation(
 
     Beyond the paper (its stated limitation: σ_max treats every direction as the worst
     one). Σ = U diag(λ₁, λ₂) Uᵀ; the ellipse {e : eᵀΣ⁻¹e ≤ κ(α)²} has semi-axes κ√λᵢ,
-    grown by r = R_robot + R_obs + b_obs to aᵢ = κ√λᵢ + r (equal to the disc-grown set
-    along the principal axes, slightly inside it between them: by up to r(1 − 1/√2)
-    for a very thin ellipse). Returned so
+    grown by r = R_robot + R_obs + b_obs to aᵢ = κ√λᵢ + r. That equals the ellipse
+    grown by a disc of radius r along the principal axes and lies inside it between
+    them, on the unsafe side, by a gap that grows with the aspect ratio toward r
+    (measured: 0.05 m for κ√λ = 0.5 and 0.1 m with r = 0.75; 0.23 m for 2 m and ~0).
+    Returned so
     that the MPC cost measures it in metres: R = √(a₁a₂) and G = R² U diag(a₁⁻², a₂⁻²) Uᵀ,
     so ``d < R`` iff e lies inside the grown ellipse, and G = I, R = R_safe when Σ is
     isotropic. Shapes: ``cov`` (..., 2, 2) → R (...), G (..., 2, 2).

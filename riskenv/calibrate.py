@@ -137,6 +137,8 @@ def run(
         raise ValueError(f"scenario must be a name or a Scenario, got {scenario!r}")
     _check(policies, alphas, sc)
     for key in options or {}:
+        if key == "alpha":
+            raise ValueError("alpha is set by alphas (--alpha), not by options")
         if not any(registry.accepts(spec, key) for spec in policies):
             raise ValueError(f"none of the policies {', '.join(policies)} takes option {key!r}")
     check_count("episodes", episodes)

@@ -12,11 +12,11 @@ isotropic). Each sample is reduced to these two normalised radii, so one run giv
 coverage at every α.
 
 Samples fall into categories: ``first_cycles`` (t < :data:`WARMUP` cycles),
-``after_warmup`` (the others), ``after_manoeuvre`` (the obstacle had a manoeuvre at a
-step s with t − :data:`MANOEUVRE_WINDOW` < s ≤ t + k: within 10 cycles before the
-prediction was made, or during the predicted interval) and ``undisturbed`` (the
-others). Intervals are a bootstrap over episodes (seeds), since the samples of one
-episode are strongly correlated.
+``after_warmup`` (the others), split into ``after_manoeuvre`` (the obstacle had a
+manoeuvre at a step s with t − :data:`MANOEUVRE_WINDOW` < s ≤ t + k: within 10
+cycles before the prediction was made, or during the predicted interval) and
+``undisturbed`` (the rest). Intervals are a bootstrap over episodes (seeds), since
+the samples of one episode are strongly correlated.
 """
 
 from __future__ import annotations
@@ -124,8 +124,8 @@ def episode_samples(
         "all": np.ones(step.size, dtype=bool),
         "first_cycles": first,
         "after_warmup": ~first,
-        "after_manoeuvre": near,
-        "undisturbed": ~near,
+        "after_manoeuvre": near & ~first,
+        "undisturbed": ~near & ~first,
     }
     return EpisodeSamples(step, disc, maha, masks)
 

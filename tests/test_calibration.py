@@ -82,8 +82,10 @@ def test_the_categories_follow_the_warmup_and_the_manoeuvre_window():
     assert s.size == sum(min(n, steps - t0) for t0 in range(steps))
     np.testing.assert_array_equal(s.masks["first_cycles"], t < coverage.WARMUP)
     near = (t - coverage.MANOEUVRE_WINDOW < 15) & (t + k >= 15)  # s in (t − 10, t + k]
-    np.testing.assert_array_equal(s.masks["after_manoeuvre"], near)
-    np.testing.assert_array_equal(s.masks["undisturbed"], ~near)
+    late = t >= coverage.WARMUP  # the two split the samples after warm-up
+    np.testing.assert_array_equal(s.masks["after_manoeuvre"], near & late)
+    np.testing.assert_array_equal(s.masks["undisturbed"], ~near & late)
+    assert (s.masks["after_manoeuvre"] | s.masks["undisturbed"]).sum() == late.sum()
 
 
 def short_scenario():
@@ -133,6 +135,7 @@ def test_options_reach_the_policies_and_name_the_row():
         ({"policies": ["nope"]}, r"unknown policy 'nope'"),
         ({"episodes": 0}, r"episodes must be an integer >= 1, got 0"),
         ({"options": {"horizn": 3}}, r"none of the policies mpc takes option 'horizn'"),
+        ({"options": {"alpha": 0.9}}, r"alpha is set by alphas \(--alpha\), not by options"),
     ],
 )
 def test_bad_input_is_named(kwargs, message):

@@ -98,7 +98,10 @@ def test_the_ellipse_penalty_by_hand():
 
 
 def test_a_metric_that_is_not_positive_definite_is_refused():
-    with pytest.raises(ValueError, match="obstacle_metric must hold symmetric positive definite"):
+    with pytest.raises(
+        ValueError,
+        match=r"positive definite 2x2 matrices, got \[\[1.0, 0.0\], \[0.0, -1.0\]\] at step 0, obstacle 0",
+    ):
         PlanningProblem(
             position=np.zeros(2), goal=np.zeros(2), last_command=np.zeros(2), dt=0.2,
             obstacle_means=np.zeros((1, 1, 2)), r_safe=np.ones((1, 1)),

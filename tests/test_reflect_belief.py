@@ -132,3 +132,22 @@ def test_an_improbable_innovation_widens_the_step(kalman_kind):
     np.testing.assert_allclose(belief.state[0], expected, atol=1e-10)
     np.testing.assert_allclose(belief.state_covariance[0], expected_P, atol=1e-12)
     assert belief.state_covariance[0, 3, 3] > 10 * P[3, 3]  # the velocity is unsure again
+
+
+@pytest.mark.parametrize("implementation", ["numpy", "batched"])
+def test_a_certain_bounce_moves_the_covariance_by_hand(implementation):
+    """A near-certain belief whose rule fires: the prior is A (P + Q_v) Aᵀ with
+    A = F·S, S reversing v_x, Q_v the velocity noise added before the bounce."""
+    from controllers import kalman
+
+    dt, q = 0.2, 0.001  # small enough that ℓ lies 50σ past the threshold
+    x = np.array([9.55, 5.0, 0.3, -0.1])  # ℓ = 9.67 > 9.65: x reverses, y does not
+    P = np.diag([1e-6, 2e-6, 1e-7, 3e-7])
+    F = np.array([[1, 0, dt, 0], [0, 1, 0, dt], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
+    S = np.diag([1.0, 1.0, -1.0, 1.0])
+    A = F @ S
+    expected_P = A @ (P + np.diag([0, 0, q * q, q * q])) @ A.T
+    step = reflected_step if implementation == "numpy" else kalman.reflected_step
+    mean, cov = step(x[None], P[None], **{**MODEL, "q_vel": q})
+    np.testing.assert_allclose(mean[0], A @ x, atol=1e-9)
+    np.testing.assert_allclose(cov[0], expected_P, atol=1e-12)
