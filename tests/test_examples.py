@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from controllers.mpc import WARM_STARTS
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -102,7 +104,10 @@ def test_bench_solver_compares_the_solvers_on_recorded_problems(tmp_path):
     done = run("benchmarks/bench_solver.py", *args, "--out", str(out))
     assert done.returncode == 0, done.stderr
     result = json.loads(out.read_text())
-    assert result["costs"]["problems"] == 2 * (3 + 5 + 5) * 3  # 2 cycles, 3 presets, 3 α
+    cycles = 2 * (3 + 5 + 5) * 3  # robot-cycles: 2 cycles, 3 presets, 3 α
+    # one problem per warm start tried: the first always, the others only after a
+    # solution that pays a penalty (controllers.mpc.WARM_STARTS)
+    assert cycles < result["costs"]["problems"] <= cycles * len(WARM_STARTS)
     assert set(result["costs"]["newton"]["outcomes"]) == {
         "converged",
         "iteration cap",
