@@ -30,12 +30,15 @@ The linear programs are sequential per robot, so they are compiled by numba
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
 from controllers.risk import kappa, sigma_max
+from riskenv.checks import is_integer, is_number
 
 EPSILON = 1e-5
 """Tolerance of the linear programs for parallel lines (RVO2's value)."""
@@ -368,6 +371,33 @@ def linear_program(
     return (out[0], fallback[0]) if single else (out, fallback)
 
 
+def check_points(name: str, value: ArrayLike, count: int | None = None) -> np.ndarray:
+    """``value`` as a finite (n, 2) float array (n = ``count`` if given, else >= 1);
+    ``ValueError`` naming ``name`` and what it got otherwise."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an (n, 2) array of numbers, got {value!r}") from None
+    want = f"({count}, 2)" if count is not None else "(n, 2) with n >= 1"
+    if array.ndim != 2 or array.shape[1] != 2 or (count is not None and len(array) != count):
+        raise ValueError(f"{name} must have shape {want}, got shape {array.shape}")
+    if len(array) == 0:
+        raise ValueError(f"{name} must hold at least one agent, got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be finite, got {array.tolist()}")
+    return array
+
+
+def check_scalar(name: str, value: Any, low: float, strict: bool) -> float:
+    """``value`` as a float if it is a finite number > ``low`` (``strict``) or >= ``low``."""
+    ok = is_number(value) and (value > low if strict else value >= low)
+    if not ok:
+        raise ValueError(
+            f"{name} must be a finite number {'>' if strict else '>='} {low:g}, got {value!r}"
+        )
+    return float(value)
+
+
 def orca_velocities(
     positions: ArrayLike,
     velocities: ArrayLike,
@@ -387,8 +417,16 @@ def orca_velocities(
     ``time_horizon``, Δt = ``dt`` when overlapping), then the LP of
     :func:`linear_program` from its preferred velocity within ``max_speed``.
     """
-    x = np.asarray(positions, dtype=float).reshape(-1, 2)
-    v = np.asarray(velocities, dtype=float).reshape(x.shape)
+    x = check_points("positions", positions)
+    v = check_points("velocities", velocities, len(x))
+    preferred_velocities = check_points("preferred_velocities", preferred_velocities, len(x))
+    for name, value, low in (("radius", radius, 0.0), ("max_speed", max_speed, 0.0),
+                             ("neighbor_dist", neighbor_dist, 0.0)):  # fmt: skip
+        check_scalar(name, value, low, strict=False)
+    for name, value in (("time_horizon", time_horizon), ("dt", dt)):
+        check_scalar(name, value, 0.0, strict=True)
+    if not is_integer(max_neighbors) or max_neighbors < 0:
+        raise ValueError(f"max_neighbors must be an integer >= 0, got {max_neighbors!r}")
     index, valid = neighbors(x, neighbor_dist=neighbor_dist, max_neighbors=max_neighbors)
     points, directions = orca_half_plane(
         x[index] - x[:, None],

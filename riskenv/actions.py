@@ -4,12 +4,14 @@ An action is a velocity command (m/s), shape (2,). Values outside the box
 ``[-v_max, v_max]²`` are clipped to it (documented; the agent's info says
 ``action_clipped``). Actions for agents that have already finished (terminated or
 truncated) are ignored, as PettingZoo's own converters do, so a loop over the last
-observations works. NaN or inf, a wrong shape, an unknown agent, or a live agent
-without an action raise ``ValueError``.
+observations works. NaN or inf, a wrong shape, a value that is not a real number
+(a bool, complex, string, datetime or object), an unknown agent, or a live agent
+without an action raise ``ValueError`` naming the agent.
 """
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -35,6 +37,8 @@ def to_commands(
     if not agents:
         return commands, clipped
     values = [actions[a] for a in agents]
+    for agent, value in zip(agents, values, strict=True):
+        _check_real(agent, value)
     try:
         stacked = np.asarray(values, dtype=np.float64)
     except (TypeError, ValueError):
@@ -55,6 +59,41 @@ def to_commands(
     commands[index] = clipped_values
     clipped[index] = np.any(clipped_values != stacked, axis=1)
     return commands, clipped
+
+
+REAL_KINDS = "iuf"
+"""numpy dtype kinds of real numbers (signed, unsigned, float); not bool or complex."""
+
+
+def _check_real(agent: str, value: Any) -> None:
+    """Raise a ``ValueError`` naming ``agent`` unless ``value`` holds real numbers only."""
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind in REAL_KINDS:
+            return
+        bad: Any = value
+    elif isinstance(value, list | tuple):
+        bad = next((v for v in value if not _is_real(v)), None)
+        if bad is None:
+            return
+    else:
+        try:
+            array = np.asarray(value)
+        except Exception:
+            array = None
+        if array is not None and array.dtype.kind in REAL_KINDS:
+            return
+        bad = value
+    raise ValueError(
+        f"action for {agent} must be real numbers (vx, vy) in m/s, got "
+        f"{type(bad).__name__} {bad!r}"
+        + (f" of dtype {bad.dtype}" if isinstance(bad, np.ndarray) else "")
+    )
+
+
+def _is_real(value: Any) -> bool:
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind in REAL_KINDS
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
 
 
 def _check_one(agent: str, value: Any) -> None:

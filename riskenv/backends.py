@@ -9,21 +9,25 @@ same outcomes, bar the solve times. BLAS runs on one thread everywhere
 
 ``local``, one worker
     In this process, in task order; the only backend that renders or records a video
-    (imageio, every episode into one file).
-    A policy that kills the process kills the run.
+    (imageio, every episode into one file). A policy that kills the process kills the
+    run. The episode timeout is a ``SIGALRM`` (main thread only): it stops Python code
+    and sleeps, but not a C call that never returns; for such policies use 2 or more
+    workers, whose timeout kills the process.
 ``local``, N workers
-    A ``ProcessPoolExecutor`` of N spawned processes, fed 2N tasks at a time. A process
-    that dies breaks the pool and takes the episodes in flight with it: each of them
-    is run once more, alone in a fresh process, and if that process dies too the
-    episode is recorded as failed (:class:`WorkerDied`); the others go on in a new pool.
-    If every one of them dies alone too, processes cannot run these episodes at all
-    (a crash on import, a ``__main__`` a child cannot import): the episodes left are
-    recorded as failed without being run, rather than killing a process each. On
-    Linux the workers end with the harness even when it is killed (SIGKILL).
+    :class:`riskenv.pool.Pool`: N fresh worker processes (``python -m riskenv.worker``,
+    no re-import of ``__main__``, so any script, ``python -c``, stdin or a notebook
+    works), one episode each at a time. An episode past the timeout is recorded as
+    :class:`EpisodeTimeout` and its worker replaced; a worker that dies is retried once,
+    then recorded as :class:`WorkerDied`; a row whose episodes kill their process every
+    time has its remaining episodes recorded without being run. On Linux the workers
+    end with the harness even when it is killed (SIGKILL).
 ``ray``
     One Ray task per episode, ``max_retries=1``: a task whose worker dies is retried
     once by Ray, then recorded as failed (:class:`WorkerDied`; other Ray errors are
-    recorded as themselves). It runs on the cluster at ``address``; else on
+    recorded as themselves); a task past the timeout (counted from its submission, at
+    most one task per CPU in flight) is cancelled and recorded as :class:`EpisodeTimeout`.
+    It runs on the cluster at ``address`` (which must answer a TCP connection within
+    :data:`RAY_CONNECT_TIMEOUT_S`, else :class:`BackendUnavailable`); else on
     the Ray this process has already initialised; else on a local Ray started for the
     run with ``workers`` CPUs (default: all), shut down afterwards. Tasks get
     :data:`~riskenv.episodes.BLAS_THREAD_VARIABLES` = 1 and this process's code
@@ -35,13 +39,13 @@ same outcomes, bar the solve times. BLAS runs on one thread everywhere
 from __future__ import annotations
 
 import logging
-import multiprocessing
 import os
+import signal
+import socket
 import sys
-from collections import deque
-from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
+import threading
+import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -55,23 +59,31 @@ from riskenv.episodes import (
     one_blas_thread,
     run_episode,
 )
+from riskenv.pool import EpisodeTimeout, Pool, WorkerDied, code_paths, timeout_error
+
+__all__ = ["EpisodeTimeout", "WorkerDied", "code_paths"]  # re-exported, with the backends
 
 BACKENDS: tuple[str, ...] = ("local", "ray")
 RAY_HINT = "pip install 'riskenv[ray]'"
 VIDEO_HINT = "install imageio: pip install 'riskenv[video]'"
 
+DEFAULT_EPISODE_TIMEOUT_S = 600.0
+"""The default episode timeout (s); ``None`` or 0 means no limit."""
+RAY_CONNECT_TIMEOUT_S = 10.0
+"""How long the Ray address may take to accept a TCP connection (s)."""
+
 Finished = Callable[[int, EpisodeOutcome], Any]
 """Called with (task index, outcome) as each episode finishes."""
 
 
-class WorkerDied(RuntimeError):
-    """The process running an episode died, and again when the episode was retried."""
+class BackendUnavailable(ValueError):
+    """The backend cannot run anything (an unreachable Ray address)."""
 
 
 class Backend(Protocol):
     """Runs episodes somewhere; see the module docstring."""
 
-    def run(self, tasks: Sequence[EpisodeTask], finished: Finished) -> None:
+    def run(self, tasks: Iterable[EpisodeTask], finished: Finished) -> None:
         """Run every task, calling ``finished(index, outcome)`` as each one ends."""
 
 
@@ -99,15 +111,17 @@ def make_backend(
     address: str | None = None,
     video: str | os.PathLike[str] | None = None,
     fps: int = 5,
+    timeout: float | None = None,
 ) -> Backend:
     """The backend ``name`` (:data:`BACKENDS`); ``ValueError`` or ``ImportError`` (Ray
     missing) naming the fix. ``workers``: processes (local, default 1) or the CPUs of
     a local Ray started for the run (default: the machine's); not with ``address``.
-    ``video``: a file the local backend records every episode into at ``fps``."""
+    ``video``: a file the local backend records every episode into at ``fps``.
+    ``timeout``: the episode timeout in seconds (``None``: none)."""
     if name == "local":
         if address is not None:
             raise ValueError(f"address {address!r} needs the ray backend, not 'local'")
-        return LocalBackend(workers or 1, video, fps)
+        return LocalBackend(workers or 1, video, fps, timeout)
     if name == "ray":
         if video is not None:
             raise ValueError("video needs the local backend, not 'ray'")
@@ -117,29 +131,35 @@ def make_backend(
                 f"with address {address!r} the cluster's CPUs are used"
             )
         require_ray()
-        return RayBackend(address, workers)
+        return RayBackend(address, workers, timeout)
     raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {name!r}")
 
 
 def run_tasks(
     backend: Backend,
-    tasks: Sequence[EpisodeTask],
+    tasks: Iterable[EpisodeTask],
     finished: Callable[[EpisodeOutcome], Any],
     *,
     progress: bool = False,
     skipped: int = 0,
+    total: int | None = None,
+    keep: Callable[[EpisodeOutcome], EpisodeOutcome] | None = None,
 ) -> list[EpisodeOutcome]:
-    """Run ``tasks`` on ``backend`` under one tqdm bar on stderr (``progress``, with more
-    than one episode; ``skipped`` episodes count as done), calling ``finished`` with
-    each outcome as it ends; returns the outcomes in task order."""
+    """Run ``tasks`` (read lazily) on ``backend`` under one tqdm bar on stderr
+    (``progress``, with more than one episode of ``total``, default ``len(tasks)`` +
+    ``skipped``; ``skipped`` episodes count as done), calling ``finished`` with each
+    outcome as it ends; returns the outcomes in task order, each as ``keep`` returns it
+    (e.g. without its trajectory, once written to disk)."""
     found: dict[int, EpisodeOutcome] = {}
-    total = len(tasks) + skipped
+    if total is None:
+        tasks = list(tasks)
+        total = len(tasks) + skipped
     bar = tqdm(total=total, initial=skipped, desc="episodes", unit="ep", file=sys.stderr,
                disable=not progress or total < 2)  # fmt: skip
 
     def done(i: int, outcome: EpisodeOutcome) -> None:
-        found[i] = outcome
         finished(outcome)
+        found[i] = keep(outcome) if keep is not None else outcome
         bar.update()
 
     try:
@@ -154,144 +174,76 @@ def run_tasks(
 
 @dataclass(frozen=True)
 class LocalBackend:
-    """This process (``workers == 1``) or a pool of spawned processes."""
+    """This process (``workers == 1``) or a :class:`~riskenv.pool.Pool` of processes."""
 
     workers: int = 1
     video: str | os.PathLike[str] | None = None
     fps: int = 5
+    timeout: float | None = None
 
-    def run(self, tasks: Sequence[EpisodeTask], finished: Finished) -> None:
-        with one_blas_thread():  # spawned workers inherit the pinned variables
+    def run(self, tasks: Iterable[EpisodeTask], finished: Finished) -> None:
+        with one_blas_thread():  # workers inherit the pinned variables
             if self.workers == 1:
                 self._here(tasks, finished)
-                return
-            queue = deque(range(len(tasks)))
-            while queue:
-                suspects = _pool_pass(tasks, queue, self.workers, finished)
-                survivors = _retry_alone(tasks, suspects, finished)
-                if len(suspects) > 1 and survivors == 0:  # no process lives through any
-                    _give_up(tasks, queue, suspects, finished)
+            else:
+                Pool(self.workers, self.timeout, finished).run(tasks)
 
-    def _here(self, tasks: Sequence[EpisodeTask], finished: Finished) -> None:
+    def _here(self, tasks: Iterable[EpisodeTask], finished: Finished) -> None:
         """In this process, frames to the video writer if there is one."""
         writer = None
         if self.video is not None:
             writer = require_imageio().get_writer(os.fspath(self.video), fps=self.fps)
         try:
             for i, task in enumerate(tasks):
-                finished(i, run_episode(task, writer.append_data if writer else None))
+                finished(i, timed_episode(task, writer.append_data if writer else None,
+                                          self.timeout))  # fmt: skip
         finally:
             if writer is not None:
                 writer.close()
 
 
-def _spawn_pool(workers: int) -> ProcessPoolExecutor:
-    return ProcessPoolExecutor(
-        workers, mp_context=multiprocessing.get_context("spawn"),
-        initializer=die_with_parent, initargs=(os.getpid(),),
-    )  # fmt: skip
+class _Overdue(BaseException):
+    """The repeated alarm of an episode that swallowed its :class:`EpisodeTimeout`."""
 
 
-def die_with_parent(parent: int) -> None:
-    """In a pool worker: ask Linux to send SIGTERM when the harness dies, so that a
-    harness killed with SIGKILL leaves no workers running episodes for nobody (the
-    pool's own shutdown covers every other exit). Elsewhere a no-op."""
-    if not sys.platform.startswith("linux"):
-        return
-    import ctypes
-    import signal
+def timed_episode(
+    task: EpisodeTask, on_frame: Callable[[Any], None] | None, timeout: float | None
+) -> EpisodeOutcome:
+    """:func:`run_episode` in this process, recorded as :class:`EpisodeTimeout` if it
+    runs longer than ``timeout`` s (a ``SIGALRM``, repeated every 0.1 s until the
+    episode ends, then as a ``BaseException``, so that a policy swallowing the
+    exception does not outlast it). No limit off the main thread or without
+    ``setitimer``."""
+    usable = hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread()
+    if not timeout or not usable:
+        return run_episode(task, on_frame)
+    fired: list[bool] = []
 
-    libc = ctypes.CDLL(None, use_errno=True)
-    if libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0) != 0:  # pragma: no cover
-        return  # refused: a killed harness's workers end after the episode in hand
-    if os.getppid() != parent:  # the harness died before the request took effect
-        os._exit(1)
+    def ring(signum: int, frame: Any) -> None:
+        fired.append(True)
+        signal.setitimer(signal.ITIMER_REAL, 0.1)
+        if len(fired) > 1:  # the first was swallowed: one only `except BaseException` stops
+            raise _Overdue
+        raise timeout_error(timeout)
 
-
-PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
-
-
-def _result(future: Future[EpisodeOutcome], task: EpisodeTask) -> EpisodeOutcome | None:
-    """The future's outcome; ``None`` if its process died (the pool broke)."""
+    previous = signal.signal(signal.SIGALRM, ring)
+    outcome = None
     try:
-        return future.result()
-    except BrokenProcessPool:
-        return None
-    except (Exception, SystemExit) as err:  # the task or its result did not pickle
-        return failed_outcome(task, err)
-
-
-def _pool_pass(
-    tasks: Sequence[EpisodeTask], queue: deque[int], workers: int, finished: Finished
-) -> list[int]:
-    """Run tasks from ``queue`` in one pool until it is empty or the pool breaks; returns
-    the indices that were in flight when it broke (the rest stay in ``queue``)."""
-    suspects: list[int] = []
-    with _spawn_pool(min(workers, len(queue))) as pool:
-        flying: dict[Future[EpisodeOutcome], int] = {}
         try:
-            while True:
-                while queue and not suspects and len(flying) < 2 * workers:
-                    try:
-                        future = pool.submit(run_episode, tasks[queue[0]])
-                    except BrokenProcessPool:
-                        break
-                    flying[future] = queue.popleft()
-                if not flying:
-                    return suspects
-                done, _ = wait(flying, return_when=FIRST_COMPLETED)
-                for future in done:
-                    i = flying.pop(future)
-                    outcome = _result(future, tasks[i])
-                    if outcome is None:
-                        suspects.append(i)
-                    else:
-                        finished(i, outcome)
-        except KeyboardInterrupt:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-
-
-def _retry_alone(tasks: Sequence[EpisodeTask], suspects: list[int], finished: Finished) -> int:
-    """Run each suspect again alone in a process; a second death is a failed record.
-    Returns how many lived through it."""
-    pool: ProcessPoolExecutor | None = None
-    survivors = 0
-    try:
-        for i in suspects:
-            pool = pool or _spawn_pool(1)
-            outcome = _result(pool.submit(run_episode, tasks[i]), tasks[i])
-            if outcome is None:
-                pool.shutdown()
-                pool = None
-                died = WorkerDied("the process running this episode died, also when retried")
-                outcome = failed_outcome(tasks[i], died)
-            else:
-                survivors += 1
-            finished(i, outcome)
+            signal.setitimer(signal.ITIMER_REAL, timeout)
+            outcome = run_episode(task, on_frame)
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+    except (EpisodeTimeout, _Overdue):  # swallowed by the policy, or rang as it ended
+        pass
     finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
-    return survivors
-
-
-def _give_up(
-    tasks: Sequence[EpisodeTask], queue: deque[int], suspects: list[int], finished: Finished
-) -> None:
-    """Record the queued tasks of the suspects' rows (policy, α, scenario) as failed,
-    unrun: their processes died on every episode they were given, also alone. Other
-    rows go on; if they die the same way (say, ``__main__`` cannot be imported in a
-    child), each row is given up after its own first failures."""
-    rows = {tasks[i].key[:3] for i in suspects}
-    why = WorkerDied(
-        f"not run: {len(suspects)} episodes of this row killed their process, also alone"
-    )
-    keep = deque(i for i in queue if tasks[i].key[:3] not in rows)
-    for i in queue:
-        if tasks[i].key[:3] in rows:
-            finished(i, failed_outcome(tasks[i], why))
-    queue.clear()
-    queue.extend(keep)
+        signal.signal(signal.SIGALRM, previous)
+    if not fired and outcome is not None:
+        return outcome
+    failed = failed_outcome(task, timeout_error(timeout))
+    if outcome is None:
+        return failed
+    return EpisodeOutcome(failed.record, outcome.trajectory, outcome.start_overlays)
 
 
 # -------------------------------------------------------------------------------- Ray
@@ -303,17 +255,20 @@ class RayBackend:
 
     address: str | None = None
     workers: int | None = None
+    timeout: float | None = None
 
-    def run(self, tasks: Sequence[EpisodeTask], finished: Finished) -> None:
-        if not tasks:
-            return
+    def run(self, tasks: Iterable[EpisodeTask], finished: Finished) -> None:
         ray = require_ray()
         started = self._connect(ray)
+        reaper = start_reaper() if started and self.address is None else None
         try:
-            _run_ray_tasks(ray, tasks, finished)
+            _run_ray_tasks(ray, tasks, finished, self.timeout)
         finally:
             if started:
                 ray.shutdown()
+            if reaper is not None:
+                reaper.kill()
+                reaper.wait()
 
     def _connect(self, ray: Any) -> bool:
         """Connect unless this process already has; whether we did (and must disconnect)."""
@@ -321,10 +276,47 @@ class RayBackend:
             return False
         quiet = {"logging_level": logging.WARNING}
         if self.address is not None:
+            check_reachable(self.address)
             ray.init(address=self.address, **quiet)
         else:
             ray.init(num_cpus=self.workers, include_dashboard=False, **quiet)
         return True
+
+
+def check_reachable(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """:class:`BackendUnavailable` unless ``address`` (``host:port`` or
+    ``ray://host:port``; ``auto`` and ``local`` are left to Ray) accepts a TCP
+    connection within ``timeout`` s, so that a wrong address fails in seconds."""
+    if address in ("auto", "local"):
+        return
+    where = address.removeprefix("ray://")
+    host, _, port = where.rpartition(":")
+    if not host or not port.isdigit():
+        raise BackendUnavailable(
+            f"Ray address must be host:port or ray://host:port, got {address!r}"
+        )
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as err:
+        raise BackendUnavailable(
+            f"cannot reach the Ray cluster at {address!r} within {timeout:g} s: {err}"
+        ) from None
+
+
+def start_reaper() -> Any:
+    """A watchdog (:mod:`riskenv.reaper`) that kills the Ray processes this process has
+    started if it dies without shutting Ray down (SIGKILL); Linux only, else ``None``."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import subprocess
+
+    from riskenv.reaper import descendants
+
+    pids = [str(p) for p in descendants(os.getpid())]
+    return subprocess.Popen(
+        [sys.executable, "-m", "riskenv.reaper", str(os.getpid()), *pids],
+        stdin=subprocess.DEVNULL, start_new_session=True,
+    )  # fmt: skip
 
 
 def ray_episode(task: EpisodeTask) -> EpisodeOutcome:
@@ -342,37 +334,38 @@ def ray_runtime_env() -> dict[str, Any]:
     return {"env_vars": env}
 
 
-def code_paths() -> list[str]:
-    """The directories of ``sys.path`` outside the interpreter's own (``sys.prefix``):
-    what a spawned process inherits and a Ray worker does not."""
-    own = {os.path.realpath(p) for p in (sys.prefix, sys.base_prefix, sys.exec_prefix)}
-    out: list[str] = []
-    for entry in sys.path:
-        path = os.path.realpath(entry or os.getcwd())
-        inside = any(path == p or path.startswith(p + os.sep) for p in own)
-        if os.path.isdir(path) and not inside and path not in out:
-            out.append(path)
-    return out
-
-
-def _run_ray_tasks(ray: Any, tasks: Sequence[EpisodeTask], finished: Finished) -> None:
-    """Submit up to twice the cluster's CPUs at a time; hand on each result as it comes."""
+def _run_ray_tasks(
+    ray: Any, tasks: Iterable[EpisodeTask], finished: Finished, timeout: float | None = None
+) -> None:
+    """Submit up to twice the cluster's CPUs at a time (once with a ``timeout``); hand
+    on each result as it comes; cancel a task past its ``timeout``."""
     remote = ray.remote(ray_episode).options(
         num_cpus=1, max_retries=1, retry_exceptions=True, runtime_env=ray_runtime_env()
     )
-    window = 2 * max(1, int(ray.cluster_resources().get("CPU", 1)))
-    queue = deque(range(len(tasks)))
-    flying: dict[Any, int] = {}
+    cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
+    window = cpus if timeout else 2 * cpus
+    source = iter(enumerate(tasks))
+    flying: dict[Any, tuple[int, EpisodeTask, float]] = {}
     try:
-        while queue or flying:
-            while queue and len(flying) < window:
-                i = queue.popleft()
-                flying[remote.remote(tasks[i])] = i
-            done, _ = ray.wait(list(flying), num_returns=1)
+        while True:
+            while len(flying) < window and (item := next(source, None)) is not None:
+                deadline = time.monotonic() + timeout if timeout else float("inf")
+                flying[remote.remote(item[1])] = (*item, deadline)
+            if not flying:
+                return
+            soonest = min(d for *_, d in flying.values())
+            left = None if soonest == float("inf") else max(0.0, soonest - time.monotonic())
+            bounded = {} if left is None else {"timeout": left}
+            done, _ = ray.wait(list(flying), num_returns=1, **bounded)
             for ref in done:
-                i = flying.pop(ref)
-                finished(i, _ray_outcome(ray, ref, tasks[i]))
-    except KeyboardInterrupt:
+                i, task, _ = flying.pop(ref)
+                finished(i, _ray_outcome(ray, ref, task))
+            now = time.monotonic()
+            for ref in [r for r, (*_, d) in flying.items() if d <= now]:
+                i, task, _ = flying.pop(ref)
+                ray.cancel(ref, force=True)
+                finished(i, failed_outcome(task, timeout_error(timeout or 0.0)))
+    except BaseException:
         for ref in flying:
             ray.cancel(ref, force=True)
         raise

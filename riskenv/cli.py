@@ -10,20 +10,58 @@ import argparse
 import importlib.util
 import os
 import shlex
+import signal
 import sys
 import tomllib
 from collections.abc import Callable, Sequence
+from contextlib import nullcontext
 from dataclasses import replace
 from typing import Any
 
 from riskenv import registry, scenarios
 from riskenv import sweep as sweeps
-from riskenv.backends import BACKENDS, VIDEO_HINT, require_imageio
+from riskenv.arguments import check_timeout
+from riskenv.backends import (
+    BACKENDS,
+    DEFAULT_EPISODE_TIMEOUT_S,
+    VIDEO_HINT,
+    BackendUnavailable,
+    require_imageio,
+)
 from riskenv.episodes import check_alpha, check_count
 from riskenv.evaluate import Evaluation, execute
 from riskenv.render import display_problem
-from riskenv.report import DatasetError, print_failures
-from riskenv.scenario import unknown_fields
+from riskenv.report import DatasetError, check_directory, locked, print_failures
+from riskenv.scenario import MAX_STEPS_CEILING, unknown_fields
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the harness runs so that it stops as on Ctrl-C."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise Terminated
+
+
+def _timeout_arg(text: str) -> float | None:
+    try:
+        return check_timeout(float(text))
+    except ValueError:
+        message = f"episode-timeout must be a number of seconds >= 0 (0: no limit), got {text!r}"
+        raise argparse.ArgumentTypeError(message) from None
+
+
+TEXT_FLAGS = ("policy", "scenario", "checkpoint", "sweep", "address", "out", "video")
+"""Options whose values must not be empty (nor only spaces)."""
+
+
+def _check_text(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """``parser.error`` (exit 2) for an empty value of a :data:`TEXT_FLAGS` option."""
+    for name in TEXT_FLAGS:
+        value = getattr(args, name)
+        for text in value if isinstance(value, list) else [value]:
+            if text is not None and not text.strip():
+                parser.error(f"--{name} must not be empty, got {text!r}")
 
 
 def _alpha_arg(text: str) -> float:
@@ -34,13 +72,16 @@ def _alpha_arg(text: str) -> float:
         raise argparse.ArgumentTypeError(message) from None
 
 
-def _count_arg(name: str, low: int = 1) -> Callable[[str], int]:
+def _count_arg(name: str, low: int = 1, high: int | None = None) -> Callable[[str], int]:
     def parse(text: str) -> int:
         try:
-            return check_count(name, int(text), low)
+            value = check_count(name, int(text), low)
         except ValueError:
             message = f"{name} must be an integer >= {low}, got {text!r}"
             raise argparse.ArgumentTypeError(message) from None
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f"{name} must be at most {high}, got {text!r}")
+        return value
 
     return parse
 
@@ -122,8 +163,13 @@ def build_parser() -> argparse.ArgumentParser:
         ("--sweep", dict(metavar="FILE", help="a TOML grid of policies (with options), "
             "alphas, scenarios and seeds, instead of the five options above; see "
             "examples/sweep.toml")),
-        ("--max-steps", dict(type=_count_arg("max-steps"), metavar="N",
-            help="override the scenario's episode limit (control steps), e.g. for a smoke test")),
+        ("--max-steps", dict(type=_count_arg("max-steps", 1, MAX_STEPS_CEILING), metavar="N",
+            help="override the scenario's episode limit (control steps), e.g. for a smoke "
+            f"test; at most {MAX_STEPS_CEILING:,}")),
+        ("--episode-timeout", dict(type=_timeout_arg, metavar="SECONDS",
+            default=DEFAULT_EPISODE_TIMEOUT_S, help="an episode running longer is stopped and "
+            f"recorded with the error EpisodeTimeout; default {DEFAULT_EPISODE_TIMEOUT_S:g}, "
+            "0 for no limit")),
         ("--workers", dict(type=_count_arg("workers"), metavar="N",
             help="processes (local; default 1) or CPUs of a Ray started for the run "
             "(default all)")),
@@ -145,18 +191,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _check_files(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """``parser.error`` (exit 2) for --plot or --resume without a usable --out DIR."""
-    for flag in ("plot", "resume"):
+    for flag in ("plot", "resume", "overwrite"):
         if getattr(args, flag) and args.out is None:
             parser.error(f"--{flag} needs --out DIR, the directory of the results")
+    if args.resume and args.overwrite:
+        parser.error("--resume and --overwrite contradict each other: continue the run "
+                     "in --out DIR, or start it afresh, not both")  # fmt: skip
     if args.out is None:
         return
     try:
-        os.makedirs(args.out, exist_ok=True)
-    except OSError as err:
-        parser.error(f"--out {args.out!r} cannot be used as a directory: {err}")
-    if not os.access(args.out, os.W_OK):
-        parser.error(f"--out {args.out!r} is not writable")
+        check_directory(args.out)
+    except ValueError as err:
+        parser.error(str(err))
     log = os.path.join(args.out, "episodes.csv")
+    if os.path.exists(log) and not os.path.isfile(log):
+        parser.error(f"{log} exists and is not a file")
     if not (args.resume or args.overwrite) and os.path.exists(log) and os.path.getsize(log):
         parser.error(
             f"{log} already holds episodes: pass --resume to continue that run or "
@@ -188,7 +237,7 @@ def _config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Evalua
         config = Evaluation(
             **grid, overrides=overrides,
             workers=args.workers, render=args.render, video=args.video,
-            backend=args.backend, address=args.address,
+            backend=args.backend, address=args.address, episode_timeout=args.episode_timeout,
         )  # fmt: skip
         if args.video is not None:
             require_imageio()
@@ -221,12 +270,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     The current directory is importable for ``module:Class`` policies, as under
     ``python -m`` (so the installed ``riskenv-evaluate`` script finds them too).
+    SIGTERM stops the run as Ctrl-C does (exit 143, 130 for Ctrl-C), keeping every
+    finished episode. An operating-system error while writing (a full disk, a
+    directory made read-only) is a message naming it, exit 1.
     """
     argv = sys.argv[1:] if argv is None else list(argv)
     if os.getcwd() not in sys.path and "" not in sys.path:
         sys.path.insert(0, os.getcwd())
     parser = build_parser()
     args = parser.parse_args(argv)
+    _check_text(parser, args)
     _check_files(parser, args)
     if args.render == "human" and importlib.util.find_spec("pygame") is None:
         parser.error("--render human needs pygame: pip install 'riskenv[render]'")
@@ -234,19 +287,39 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.render == "human" and (problem := display_problem()):
         parser.error(f"--render human needs a screen, but {problem}; record the run with "
                      "--video FILE instead")  # fmt: skip
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)  # even if ignored
     try:
-        command = f"{parser.prog} {shlex.join(argv)}".rstrip()
-        results = execute(config, args.out, not args.quiet, command, resume=args.resume)
-    except DatasetError as err:  # --resume of a file it cannot continue
-        parser.error(str(err))
-    except KeyboardInterrupt:
+        return _run(parser, args, config, f"{parser.prog} {shlex.join(argv)}".rstrip())
+    except KeyboardInterrupt as err:
         kept = f"; {args.out}/episodes.csv keeps the finished episodes (--resume)"
-        print(f"interrupted{kept if args.out else ''}", file=sys.stderr)
-        return 130
-    print(results.table(), flush=True)  # first, so that a failing save loses nothing
-    if args.out is not None:
-        files = results.save(args.out, plot=args.plot, episodes=False)
-        results = replace(results, files=tuple(files))
+        what = "terminated" if isinstance(err, Terminated) else "interrupted"
+        print(f"{what}{kept if args.out else ''}", file=sys.stderr)
+        return 143 if isinstance(err, Terminated) else 130
+    except OSError as err:
+        where = f" ({err.filename})" if getattr(err, "filename", None) else ""
+        kept = f"{args.out}/episodes.csv keeps the finished episodes (--resume continues)"
+        print(f"error: {err.strerror or err}{where}; {kept if args.out else 'no --out'}",
+              file=sys.stderr)  # fmt: skip
+        return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
+
+
+def _run(
+    parser: argparse.ArgumentParser, args: argparse.Namespace, config: Evaluation, command: str
+) -> int:
+    """Run, print and save; the exit code. Holds the --out lock from start to end."""
+    try:
+        with locked(args.out) if args.out is not None else nullcontext():
+            results = execute(config, args.out, not args.quiet, command, resume=args.resume)
+            print(results.table(), flush=True)  # first, so that a failing save loses nothing
+            if args.out is not None:
+                files = results.save(args.out, plot=args.plot, episodes=False)
+                results = replace(results, files=tuple(files))
+    except (DatasetError, BackendUnavailable) as err:  # another run's DIR; a DIR it cannot
+        parser.error(str(err))  # continue; a Ray address that does not answer
     print_failures(results.episodes)
     if args.out is not None:
         print(f"ran {len(results.outcomes)} episodes; wrote to {args.out}", file=sys.stderr)

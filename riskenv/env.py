@@ -15,7 +15,7 @@ from riskenv.actions import to_commands
 from riskenv.metrics import EpisodeMetrics, EpisodeRecorder
 from riskenv.observation import ObservationLayout
 from riskenv.overlays import Shape
-from riskenv.placement import Layout, check_layout
+from riskenv.placement import Layout, check_layout, sample_layout
 from riskenv.render import Renderer
 from riskenv.rewards import RewardWeights, reward_terms
 from riskenv.scenario import Scenario, unknown_fields
@@ -158,7 +158,7 @@ class RiskNavEnv(ParallelEnv):
     def _layout(self, layout: Layout | None, rng: np.random.Generator) -> Layout:
         sc = self.scenario
         if layout is None:
-            return sc.placement.sample(sc, rng)
+            return sample_layout(sc, rng)[0]
         if not isinstance(layout, Layout):
             raise ValueError(f"options['layout'] must be a riskenv.Layout, got {layout!r}")
         check_layout(layout, *sc.geometry, obstacle_max_speed=sc.obstacle_max_speed)
@@ -272,7 +272,9 @@ class RiskNavEnv(ParallelEnv):
         return self._renderer.draw(self.simulation.frame(self._overlays))
 
     def close(self) -> None:
-        """Close the render window, if any."""
+        """Close the render window, if any, and release the physics world (a closed env
+        needs ``reset()`` before it steps again)."""
+        self.simulation.close()
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

@@ -21,8 +21,10 @@ episode by episode, as one process (bar the solve times). The same from Python::
     run(sweep="examples/sweep.toml", out="runs/sweep", backend="ray", resume=True)
 
 Exit codes: 0; 1 when an episode failed (it is reported in its row and in
-episodes.csv, and the run goes on); 2 on bad arguments or a malformed sweep file; 130
-when interrupted (DIR/episodes.csv keeps the episodes that finished).
+episodes.csv, and the run goes on) or the system refused a write (a full disk); 2 on
+bad arguments, a malformed sweep file, a results directory another run holds or one
+made otherwise, or an unreachable Ray address; 130 when interrupted (Ctrl-C) and 143
+when terminated (SIGTERM); DIR/episodes.csv keeps the episodes that finished.
 """
 
 from __future__ import annotations
@@ -31,17 +33,18 @@ import numbers
 import os
 import shlex
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import MISSING, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 from riskenv import registry, scenarios
 from riskenv import sweep as sweeps
-from riskenv.backends import make_backend, run_tasks
-from riskenv.episodes import EpisodeTask, aggregate, check_count, group_records
+from riskenv.arguments import check_run_arguments, check_timeout, resolved_options
+from riskenv.backends import DEFAULT_EPISODE_TIMEOUT_S, make_backend, run_tasks
+from riskenv.episodes import EpisodeOutcome, EpisodeTask, aggregate, check_count, group_records
 from riskenv.episodes import check_alpha as check_alpha  # the harness's check, re-exported
-from riskenv.report import EpisodeLog, record_scenarios, recorded_names
+from riskenv.report import EpisodeLog, locked, record_policies, record_scenarios, recorded_names
 from riskenv.results import Results, run_meta
 from riskenv.scenario import Scenario
 from riskenv.sweep import PolicyEntry, Sweep
@@ -69,10 +72,11 @@ class Evaluation:
     overrides: Scenario fields to replace, e.g. ``{"max_steps": 30}`` for a short run;
         the scenario is then named by them, ``paper-3r2o[max_steps=30]``
         (:func:`riskenv.scenarios.overridden`).
-    workers: processes running episodes in parallel (spawned, so results do not
-        depend on the parent's state); ``None`` or 1 runs them in this process (a
-        script with ``workers > 1`` needs the ``if __name__ == "__main__":`` guard);
-        with ``backend="ray"``, the CPUs of a Ray started for the run (``None``: all).
+    workers: processes running episodes in parallel (fresh interpreters running
+        :mod:`riskenv.worker`, so results do not depend on the parent's state, and any
+        script, ``python -c``, stdin or notebook works without a ``__main__`` guard);
+        ``None`` or 1 runs them in this process; with ``backend="ray"``, the CPUs of a
+        Ray started for the run (``None``: all). A ``__main__:Class`` policy needs 1.
     render: ``"human"`` to watch the run in a window (local, one worker).
     video: a file to record every episode into, in run order (imageio; local, one worker).
     backend: ``"local"`` or ``"ray"`` (:mod:`riskenv.backends`; Ray needs its extra).
@@ -81,6 +85,10 @@ class Evaluation:
         policies, alphas, scenario, seed, episodes and options, which keep their
         defaults (a sweep gives each policy its own options);
         ``overrides`` apply to each of its scenarios.
+    episode_timeout: seconds an episode may run (default 600, :data:`~riskenv.backends.
+        DEFAULT_EPISODE_TIMEOUT_S`; ``None`` or 0: no limit); one that runs longer is
+        recorded with the error ``EpisodeTimeout`` and the run goes on (see
+        :mod:`riskenv.backends` for how each backend stops it).
     """
 
     policies: tuple[str, ...] = ("mpc",)
@@ -96,8 +104,10 @@ class Evaluation:
     backend: str = "local"
     address: str | None = None
     sweep: Sweep | None = None
+    episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT_S
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "episode_timeout", check_timeout(self.episode_timeout))
         paths = {k: os.fspath(v) if isinstance(v, os.PathLike) else v
                  for k, v in self.options.items()}  # fmt: skip
         object.__setattr__(self, "options", paths)  # JSON-ready: a Path becomes its str
@@ -122,16 +132,31 @@ class Evaluation:
             if self.backend != "local":
                 raise ValueError(f"render and video need the local backend, got {self.backend!r}")
         make_backend(self.backend, self.workers, self.address)  # "…needs Ray: pip install …"
+        if self.sweep is not None and not isinstance(self.sweep, Sweep):
+            raise ValueError(f"sweep must be a Sweep or a sweep file, got {self.sweep!r}")
         self.grid()  # "unknown scenario 'x'; known scenarios: …", bad overrides
 
     def _normalise_grid(self) -> None:
         policies = (self.policies,) if isinstance(self.policies, str) else self.policies
+        if not isinstance(policies, Sequence) or not all(isinstance(p, str) for p in policies):
+            raise ValueError(
+                f"policies must be a policy name or a list of names, got {self.policies!r}"
+            )
         policies = tuple(dict.fromkeys(policies))
         if not policies:
             raise ValueError("give at least one policy")
         for spec in policies:
             registry.load(spec)  # "unknown policy 'x'; known policies: …"
+            if (spec.startswith("__main__:") and (self.workers or 1) > 1) or (
+                spec.startswith("__main__:") and self.backend == "ray"
+            ):
+                raise ValueError(
+                    f"policy {spec!r} lives in __main__, which worker processes do not "
+                    "share: move it to a module (and name it module:Class), or use workers=1"
+                )
         alphas = (self.alphas,) if isinstance(self.alphas, numbers.Real) else self.alphas
+        if isinstance(alphas, str | bytes) or not isinstance(alphas, Sequence):
+            raise ValueError(f"alphas must be a number or a list of numbers, got {self.alphas!r}")
         alphas = tuple(dict.fromkeys(check_alpha(a) for a in alphas))
         if not alphas:
             raise ValueError("give at least one alpha")
@@ -145,11 +170,10 @@ class Evaluation:
                 raise ValueError("alpha is set by alphas, not by options")
             if not any(registry.accepts(spec, key) for spec in policies):
                 raise ValueError(f"none of the policies {', '.join(policies)} takes option {key!r}")
-        for spec in policies:
-            given = self.policy_options(spec)
-            if given:  # build it once: "PPO checkpoint '…' does not exist"
-                alpha = {"alpha": alphas[0]} if registry.accepts(spec, "alpha") else {}
-                registry.make(spec, **given, **alpha)
+        if not isinstance(self.options, Mapping):
+            raise ValueError(f"options must be a dict of policy options, got {self.options!r}")
+        for spec in policies:  # build each once: "PPO checkpoint '…' does not exist"
+            resolved_options(spec, self.policy_options(spec), alphas[0])
 
     def policy_options(self, spec: str) -> dict[str, Any]:
         """The :attr:`options` the policy ``spec`` takes."""
@@ -165,7 +189,7 @@ class Evaluation:
             raise ValueError(f"scenario must be a name or a Scenario, got {self.scenario!r}")
         sc = scenarios.overridden(sc, self.overrides)
         first = sc.seed if self.seed is None else self.seed
-        seeds = tuple(range(first, first + self.episodes))
+        seeds = range(first, first + self.episodes)  # lazy: a huge grid is never listed
         entries = tuple(PolicyEntry(p, self.policy_options(p)) for p in self.policies)
         return Sweep(entries, (sc,), seeds, self.alphas)
 
@@ -189,7 +213,20 @@ class Evaluation:
 
     def tasks(self) -> list[EpisodeTask]:
         """One task per (scenario, row, seed), row by row."""
-        return self.grid().tasks(self.render_mode)
+        return list(self.iter_tasks())
+
+    def iter_tasks(self) -> Iterator[EpisodeTask]:
+        """The tasks of :meth:`tasks`, one at a time."""
+        return self.grid().iter_tasks(self.render_mode)
+
+    def policy_definitions(self) -> dict[str, dict[str, Any]]:
+        """{row name: {"policy": name, "options": resolved options}} of every policy
+        row, what ``--resume`` checks (:func:`riskenv.arguments.resolved_options`)."""
+        grid = self.grid()
+        first = grid.alphas[0]
+        return {entry.label: {"policy": entry.name,
+                              "options": resolved_options(entry.name, dict(entry.options), first)}
+                for entry in grid.policies}  # fmt: skip
 
 
 def run(
@@ -211,6 +248,7 @@ def run(
     address: str | None = None,
     sweep: str | os.PathLike[str] | Sweep | None = None,
     resume: bool = False,
+    episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT_S,
 ) -> Results:
     """Evaluate ``policies`` × ``alphas`` on ``scenario``, or the grid of ``sweep`` (a
     :class:`Sweep` or a sweep file); see :class:`Evaluation`.
@@ -223,8 +261,12 @@ def run(
     half-width, ``*_ci95``, with several episodes) of the paper's columns: NaN values,
     such as the time to finish of a failed episode, are left out of means and
     intervals. An episode that raises becomes a failed record carrying its ``error``;
-    the run goes on.
+    the run goes on. Arguments of the wrong type, or that contradict each other (a
+    ``sweep`` with ``policies``), raise ``ValueError`` naming them. With ``out``, the
+    returned outcomes keep the trajectory of each row's first episode only (the others
+    are in out/trajectories), so that memory stays flat over a long run.
     """
+    check_run_arguments(locals())
     grid: dict[str, Any] = dict(
         policies=policies,
         alphas=alphas,
@@ -233,11 +275,11 @@ def run(
         episodes=episodes,
         options=options or {},
     )
-    if sweep:
+    if sweep is not None:
         grid = {"sweep": sweep if isinstance(sweep, Sweep) else sweeps.load(sweep)}
     config = Evaluation(
         **grid, overrides=overrides or {}, workers=workers, render=render, video=video,
-        backend=backend, address=address,
+        backend=backend, address=address, episode_timeout=episode_timeout,
     )  # fmt: skip
     return evaluate(config, out=out, plot=plot, progress=progress, resume=resume)
 
@@ -254,10 +296,11 @@ def evaluate(
     figures to ``out``."""
     if plot and out is None:
         raise ValueError("plot=True needs out, the directory the figures are written to")
-    results = execute(config, out, progress, command, resume)
-    if out is not None:
-        results = replace(results, files=tuple(results.save(out, plot=plot, episodes=False)))
-    return results
+    if out is None:
+        return execute(config, out, progress, command, resume)
+    with locked(out):  # one run writes out at a time, from the first episode to the figures
+        results = execute(config, out, progress, command, resume)
+        return replace(results, files=tuple(results.save(out, plot=plot, episodes=False)))
 
 
 def execute(
@@ -274,33 +317,63 @@ def execute(
     ``meta`` (default: this interpreter's command line)."""
     if resume and out is None:
         raise ValueError("resume needs out, the directory whose episodes.csv it continues")
+    if out is None:
+        return _execute(config, None, progress, command, resume)
+    with locked(out):  # DirectoryLocked (exit 2 in the CLI) if another run holds it
+        return _execute(config, Path(out), progress, command, resume)
+
+
+def _execute(
+    config: Evaluation, out: Path | None, progress: bool, command: str | None, resume: bool
+) -> Results:
     grid = config.grid()
-    if resume:  # an older run in out may have named an overridden scenario otherwise
-        grid = recorded_names(Path(out), grid)
-    tasks = grid.tasks(config.render_mode)
+    if resume and out is not None:  # an older run in out may have named an overridden scenario otherwise
+        grid = recorded_names(out, grid)
     fps = max(1, round(1.0 / grid.scenarios[0].dt))
-    backend = make_backend(config.backend, config.workers, config.address, config.video, fps)
+    backend = make_backend(config.backend, config.workers, config.address, config.video, fps,
+                           config.episode_timeout)  # fmt: skip
     described = grid.describe()
     if out is not None:
-        record_scenarios(Path(out), described["scenarios"], resume)
-    log = EpisodeLog(Path(out) / "episodes.csv", resume) if out is not None else None
+        record_scenarios(out, described["scenarios"], resume)
+        record_policies(out, config.policy_definitions(), resume)
+    log = EpisodeLog(out / "episodes.csv", resume) if out is not None else None
+    place = grid.placer()
     try:
-        done = log.done if log is not None else set()
-        todo = [task for task in tasks if task.key not in done]
+        done = {key for key in log.done if place(key) is not None} if log is not None else set()
+        todo = (task for task in grid.iter_tasks(config.render_mode) if task.key not in done)
         add = log.add if log is not None else (lambda outcome: None)
-        outcomes = run_tasks(backend, todo, add, progress=progress, skipped=len(tasks) - len(todo))
-        keys = [task.key for task in tasks]
-        records = log.finish(keys) if log is not None else [o.record for o in outcomes]
+        total, keep = grid.size(), (_first_trajectories() if log is not None else None)
+        outcomes = run_tasks(backend, todo, add, progress=progress, skipped=len(done),
+                             total=total, keep=keep)  # fmt: skip
+        records = log.finish(place) if log is not None else [o.record for o in outcomes]
     finally:
         if log is not None:
             log.close()
     rows = [aggregate(group) for group in group_records(records)]
     settings = {**described, "overrides": dict(config.overrides), "workers": config.workers,
                 "backend": config.backend, "address": config.address,
-                "resumed_episodes": len(tasks) - len(todo)}  # fmt: skip
+                "episode_timeout_s": config.episode_timeout,
+                "resumed_episodes": len(done)}  # fmt: skip
     meta = run_meta(command or shlex.join(sys.orig_argv), settings, records)
     named = {sc.name: sc for sc in grid.scenarios}
     return Results(rows, outcomes, meta, grid.scenarios[0], scenarios=named)
+
+
+def _first_trajectories() -> Callable[[EpisodeOutcome], EpisodeOutcome]:
+    """Keeps the trajectory of the first episode of each row that has one (the figures
+    draw it) and drops the others, which are on disk: memory stays flat over a long run."""
+    seen: set[tuple[Any, ...]] = set()
+
+    def keep(outcome: EpisodeOutcome) -> EpisodeOutcome:
+        row = outcome.record.key[:3]
+        if outcome.trajectory is None:
+            return outcome
+        if row in seen:
+            return EpisodeOutcome(outcome.record)
+        seen.add(row)
+        return outcome
+
+    return keep
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -13,7 +13,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from riskenv.placement import Layout, PlacementError, check_layout, place_obstacles
+from riskenv.placement import (
+    Layout,
+    PlacementError,
+    check_layout,
+    place_obstacles,
+)
 
 if TYPE_CHECKING:
     from riskenv.scenario import Scenario
@@ -37,6 +42,31 @@ def _check_pattern(
             f"the {what} pattern does not fit {scenario.n_robots} robots in the "
             f"{scenario.workspace[0]} x {scenario.workspace[1]} m workspace: {err}"
         ) from None
+
+
+OBSTACLE_FILL_LIMIT = 0.45
+"""Largest share of a pattern's grown obstacle box that its obstacles may fill."""
+
+
+def _check_obstacle_room(
+    scenario: Scenario, box: tuple[np.ndarray, np.ndarray], clearance: float
+) -> None:
+    """Fail up front if the obstacles' discs (radius R_obs + clearance/2) would fill more
+    than :data:`OBSTACLE_FILL_LIMIT` of their box grown by that radius: rejection
+    sampling jams near 0.55."""
+    m = scenario.n_obstacles
+    if m == 0:
+        return
+    reach = scenario.obstacle_radius + clearance / 2
+    low, high = box
+    room = float(np.prod(np.maximum(high - low, 0.0) + 2 * reach))
+    need = m * math.pi * reach**2
+    if np.any(high < low) or need > OBSTACLE_FILL_LIMIT * room:
+        raise PlacementError(
+            f"{m} obstacles cannot be sampled without overlap in their box "
+            f"{np.round(low, 2).tolist()}–{np.round(high, 2).tolist()} m (they need "
+            f"{need:.1f} m² of {room:.1f} m²): place fewer obstacles or enlarge the workspace"
+        )
 
 
 def _sample_pattern(
@@ -90,6 +120,7 @@ class _Pattern:
     def check(self, scenario: Scenario) -> None:
         starts, goals = self._nominal(scenario)
         _check_pattern(scenario, starts, goals, self.jitter, self._label)
+        _check_obstacle_room(scenario, self._obstacle_box(scenario), self.obstacle_clearance)
 
     def sample(self, scenario: Scenario, rng: np.random.Generator) -> Layout:
         return _sample_pattern(

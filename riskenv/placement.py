@@ -3,7 +3,12 @@
 Each placement rule is a frozen dataclass with a ``sample(scenario, rng)`` method that
 returns a :class:`Layout` whose discs do not overlap. Sampling is bounded: a request
 that cannot fit fails with :class:`PlacementError` after ``max_tries`` attempts per
-disc, never loops forever. Rules that are fixed patterns also ``check`` up front that
+disc, never loops forever. Rejection sampling can still jam on a seed whose first
+discs leave no room for the last ones (``paper-5r4o`` seed 52193): the environment
+samples through :func:`sample_layout`, which then restarts the whole layout from the
+same stream, up to :data:`MAX_RESTARTS` times, so every seed places and a seed that
+placed at once keeps its layout (``benchmarks/check_placement.py`` checks 100,000
+seeds per preset). Rules that are fixed patterns also ``check`` up front that
 the pattern fits the workspace, so that a bad scenario fails when it is built.
 """
 
@@ -23,8 +28,24 @@ FILL_LIMIT = 0.35
 """Largest share of the free area that random placement accepts to fill with discs."""
 
 
+MAX_RESTARTS = 50
+"""How many times :func:`sample_layout` restarts a layout that jammed."""
+
+
 class PlacementError(ValueError):
     """The requested discs cannot be placed without overlap in the workspace."""
+
+
+def sample_layout(scenario: Scenario, rng: np.random.Generator) -> tuple[Layout, int]:
+    """``scenario.placement.sample`` with up to :data:`MAX_RESTARTS` restarts of the whole
+    layout, drawn on from ``rng`` (so deterministic per seed), when one jams; returns
+    the layout and the restarts it took. :class:`PlacementError` after the last."""
+    for restart in range(MAX_RESTARTS + 1):
+        try:
+            return scenario.placement.sample(scenario, rng), restart
+        except PlacementError as err:
+            last = err
+    raise PlacementError(f"{last} (and on {MAX_RESTARTS} restarts of the whole layout)")
 
 
 @dataclass(frozen=True)

@@ -51,7 +51,8 @@ def load(spec: str) -> Callable[..., Any]:
 
 
 def make(spec: str, **options: Any) -> Any:
-    """An instance of the policy ``spec`` built with ``options``; unknown options raise."""
+    """An instance of the policy ``spec`` built with ``options``; unknown options raise,
+    and so does a factory that builds something without ``reset`` and ``act``."""
     factory = load(spec)
     accepted = _options(factory)
     unknown = sorted(set(options) - set(accepted)) if accepted is not None else []
@@ -60,7 +61,15 @@ def make(spec: str, **options: Any) -> Any:
             f"policy {spec!r} does not take option(s) {', '.join(map(repr, unknown))}; "
             f"it takes: {', '.join(accepted) or 'no options'}"
         )
-    return factory(**options)
+    policy = factory(**options)
+    missing = [m for m in ("reset", "act") if not callable(getattr(policy, m, None))]
+    if missing:
+        raise ValueError(
+            f"policy {spec!r} builds a {type(policy).__name__}, not a policy: it has no "
+            f"{' or '.join(missing)} method (a policy has reset(env, seed) and "
+            "act(observations) -> actions; see riskenv/policy.py)"
+        )
+    return policy
 
 
 def accepts(spec: str, option: str) -> bool:

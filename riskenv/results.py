@@ -38,19 +38,22 @@ file):
     each), so the file
     of an interrupted run holds the episodes that finished; when the run ends, the file
     is rewritten in grid order, one row per (policy, α, scenario, seed), the last.
-``trajectories/<policy>_a<alpha>_<scenario>_s<seed>.npz``
+``trajectories/<policy>_a<alpha>_<scenario>_s<seed>-<hash>.npz``
     The ground truth of each episode: ``time (T+1,)``, ``robots (T+1, n, 2)``,
     ``obstacles (T+1, m, 2)``, ``goals (n, 2)``, ``arrival_time (n,)``, ``collisions
     (k, 4)`` (time, robot, kind 0 robot / 1 obstacle / 2 wall, other; see
     :meth:`riskenv.metrics.EpisodeRecorder.trajectory`) and ``discs
     (k, 3)``, the centre and radius of each disc the policy offered at the start (m).
-    ``<alpha>`` is ``none`` for a policy without α; characters other than letters,
-    digits, ``.``, ``_`` and ``-`` in the policy name become ``-``.
+    ``<alpha>`` is ``none`` for a policy without α; names are slugs
+    (:func:`slug`: a name with characters other than letters, digits, ``.``, ``_`` and
+    ``-``, or longer than 48, is cut and gets ``~`` and a hash of itself), and
+    ``<hash>`` is a hash of the whole episode key, so no two episodes share a file.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
@@ -299,14 +302,31 @@ def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> Path:
 
 
 def episode_stem(record: EpisodeRecord) -> str:
-    """``<policy>_a<alpha>_<scenario>_s<seed>``, safe as a file name."""
-    alpha = "none" if record.alpha is None else f"{record.alpha:g}"
-    return f"{slug(record.policy)}_a{alpha}_{slug(record.scenario)}_s{record.seed}"
+    """``<policy>_a<alpha>_<scenario>_s<seed>-<hash>``, safe as a file name and unique
+    per episode: each name is :func:`slug`-ged, and ``<hash>`` is 8 hex digits of the
+    SHA-256 of the whole key (policy, α, scenario, seed), so rows whose names differ
+    only in characters a slug drops (``run-α``, ``run-β``) never share a file. At most
+    about 150 characters."""
+    alpha = "none" if record.alpha is None else repr(float(record.alpha))
+    key = repr((record.policy, record.alpha, record.scenario, record.seed))
+    digest = hashlib.sha256(key.encode("utf-8", "surrogatepass")).hexdigest()[:8]
+    return f"{slug(record.policy)}_a{alpha[:24]}_{slug(record.scenario)}_s{record.seed}-{digest}"
+
+
+SLUG_LENGTH = 48
+"""The longest :func:`slug`."""
 
 
 def slug(text: str) -> str:
-    """``text`` with every character but letters, digits, ``.``, ``_``, ``-`` as ``-``."""
-    return re.sub(r"[^A-Za-z0-9._-]", "-", text)
+    """``text`` as part of a file name: unchanged if it is at most :data:`SLUG_LENGTH`
+    letters, digits, ``.``, ``_`` and ``-`` (and does not start with ``.``); else those
+    characters with each other one as ``-``, cut to 39, then ``~`` and 8 hex digits of
+    the SHA-256 of ``text``, so two texts never share a slug (bar a hash collision)."""
+    safe = re.sub(r"[^A-Za-z0-9._-]", "-", text)
+    if safe == text and len(text) <= SLUG_LENGTH and not text.startswith("."):
+        return text
+    digest = hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()[:8]
+    return f"{safe[: SLUG_LENGTH - 9]}~{digest}"
 
 
 def trajectory_arrays(outcome: EpisodeOutcome) -> dict[str, np.ndarray]:

@@ -15,6 +15,31 @@ from typing import Any
 from riskenv.checks import is_integer, is_number
 from riskenv.placement import Placement, RandomPlacement
 
+MAX_STEPS_CEILING = 1_000_000
+"""The largest ``max_steps``: the recorder keeps every step of an episode in memory
+(see :mod:`riskenv.metrics`), so this bounds an episode's memory."""
+MAX_SUBSTEPS = 1000
+"""The largest ``physics_substeps``."""
+INTEGER_RANGES = {
+    "n_robots": (1, 1000),
+    "n_obstacles": (0, 1000),
+    "max_steps": (1, MAX_STEPS_CEILING),
+    "physics_substeps": (1, MAX_SUBSTEPS),
+    "seed": (0, 2**63 - 1),
+}
+"""Inclusive (low, high) of the integer fields."""
+NUMBER_RANGES = {
+    "robot_radius": (0.0, 1e3, True),
+    "obstacle_radius": (0.0, 1e3, True),
+    "v_max": (0.0, 100.0, True),
+    "dt": (1e-3, 10.0, False),
+    "goal_tolerance": (0.0, 1e3, True),
+    "obstacle_velocity_noise": (0.0, 100.0, False),
+    "obstacle_max_speed": (0.0, 100.0, False),
+    "sigma_meas": (0.0, 1e3, False),
+}
+"""(low, high, low excluded) of the number fields."""
+
 
 @dataclass(frozen=True)
 class Scenario:
@@ -42,6 +67,17 @@ class Scenario:
         physics_substeps: physics sub-steps per Δt; enough that no disc moves more than
             a robot radius relative to another in one sub-step (checked).
         seed: the seed evaluations use by default (the paper's runs use 7).
+
+    Ranges, checked at construction (``ValueError`` naming the field, the value and
+    the range), which keep the world meaningful and every number finite:
+    ``name`` a string of 1–200 characters without control characters; ``n_robots``
+    1–1000; ``n_obstacles`` 0–1000; each side of ``workspace`` in (0, 10⁴] m; the radii
+    in (0, 10³] m; ``v_max`` in (0, 100] m/s; ``dt`` in [10⁻³, 10] s;
+    ``obstacle_velocity_noise`` and ``obstacle_max_speed`` in [0, 100] m/s, with
+    ``obstacle_speed`` inside [0, ``obstacle_max_speed``]; ``sigma_meas`` in [0, 10³] m;
+    ``goal_tolerance`` in (0, 10³] m; ``max_steps`` 1–:data:`MAX_STEPS_CEILING`;
+    ``physics_substeps`` 1–:data:`MAX_SUBSTEPS` (and enough, see above); ``seed``
+    0–2⁶³−1.
     """
 
     name: str = "custom"
@@ -63,20 +99,21 @@ class Scenario:
     seed: int = 7
 
     def __post_init__(self) -> None:
-        _require(isinstance(self.name, str) and self.name, "name", self.name, "a non-empty string")
-        for key in ("n_robots", "n_obstacles", "max_steps", "physics_substeps", "seed"):
+        name_ok = isinstance(self.name, str) and 0 < len(self.name) <= 200
+        name_ok = name_ok and self.name.isprintable()
+        _require(name_ok, "name", self.name, "a string of 1 to 200 printable characters")
+        for key, (low, high) in INTEGER_RANGES.items():
             value = getattr(self, key)
-            low = 0 if key in ("n_obstacles", "seed") else 1
-            ok = is_integer(value)
-            _require(ok and value >= low, key, value, f"an integer >= {low}")
+            ok = is_integer(value) and low <= value <= high
+            _require(ok, key, value, f"an integer in [{low}, {high}]")
             object.__setattr__(self, key, int(value))
-        for key in ("robot_radius", "obstacle_radius", "v_max", "dt", "goal_tolerance"):
-            _require(_positive(getattr(self, key)), key, getattr(self, key), "a number > 0")
-        for key in ("obstacle_velocity_noise", "obstacle_max_speed", "sigma_meas"):
+        for key, (low, high, open_low) in NUMBER_RANGES.items():
             value = getattr(self, key)
-            _require(is_number(value) and value >= 0, key, value, "a number >= 0")
-        w_ok = _pair(self.workspace) and all(_positive(v) for v in self.workspace)
-        _require(w_ok, "workspace", self.workspace, "(width, height) with both > 0")
+            ok = is_number(value) and (value > low if open_low else value >= low) and value <= high
+            bracket = "(" if open_low else "["
+            _require(ok, key, value, f"a number in {bracket}{low:g}, {high:g}]")
+        w_ok = _pair(self.workspace) and all(_positive(v) and v <= 1e4 for v in self.workspace)
+        _require(w_ok, "workspace", self.workspace, "(width, height), each in (0, 10000] m")
         lo_hi = _pair(self.obstacle_speed) and 0 <= self.obstacle_speed[0] <= self.obstacle_speed[1]
         _require(lo_hi, "obstacle_speed", self.obstacle_speed, "(low, high) with 0 <= low <= high")
         for key in ("workspace", "obstacle_speed"):  # frozen and hashable: store tuples
@@ -92,7 +129,14 @@ class Scenario:
 
         step = closes_in(self.physics_substeps)
         if step > self.robot_radius:
-            need = next(n for n in range(3, 100_000) if closes_in(n) <= self.robot_radius)
+            enough = (n for n in range(3, MAX_SUBSTEPS + 1) if closes_in(n) <= self.robot_radius)
+            need = next(enough, None)
+            if need is None:
+                raise ValueError(
+                    f"v_max={self.v_max} m/s with dt={self.dt} s moves discs by more than "
+                    f"robot_radius {self.robot_radius} m per sub-step even with "
+                    f"{MAX_SUBSTEPS} sub-steps: lower v_max or dt, or enlarge the robots"
+                )
             raise ValueError(
                 f"physics_substeps={self.physics_substeps} lets discs close in by {step:.3f} m "
                 f"per sub-step, more than robot_radius {self.robot_radius} m, so they could "

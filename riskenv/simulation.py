@@ -42,12 +42,19 @@ class Simulation:
         self.recorder = EpisodeRecorder(scenario.dt)
         self.world: World | None = None
 
+    def close(self) -> None:
+        """Release the world of the last episode, if any (:meth:`World.close`)."""
+        if self.world is not None:
+            self.world.close()
+            self.world = None
+
     def reset(
         self, layout: Layout, motion: np.random.Generator, sensing: np.random.Generator
     ) -> None:
         """Start from ``layout``; ``motion`` drives obstacle noise, ``sensing`` measurements."""
         sc = self.scenario
         self._motion, self._sensing = motion, sensing
+        self.close()
         self.world = World(
             sc.workspace, sc.robot_radius, sc.obstacle_radius, layout.starts,
             layout.obstacle_positions, sc.dt, sc.physics_substeps,

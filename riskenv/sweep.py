@@ -31,7 +31,7 @@ from __future__ import annotations
 import json
 import re
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -88,13 +88,14 @@ class Sweep:
 
     policies: tuple[PolicyEntry, ...]
     scenarios: tuple[Scenario, ...]
-    seeds: tuple[int, ...]
+    seeds: Sequence[int]
     alphas: tuple[float, ...] = DEFAULT_ALPHAS
     source: str | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("policies", "alphas", "scenarios", "seeds"):
-            value = tuple(getattr(self, name))
+            value = getattr(self, name)
+            value = value if isinstance(value, range) else tuple(value)  # a range stays lazy
             if not value:
                 raise ValueError(f"a sweep needs at least one of its {name}")
             object.__setattr__(self, name, value)
@@ -117,13 +118,44 @@ class Sweep:
 
     def tasks(self, render_mode: str | None = None) -> list[EpisodeTask]:
         """One task per (scenario, row, seed), in that order."""
+        return list(self.iter_tasks(render_mode))
+
+    def iter_tasks(self, render_mode: str | None = None) -> Iterator[EpisodeTask]:
+        """The tasks of :meth:`tasks`, one at a time: a huge grid is never listed."""
         rows = self.rows()
-        return [
-            EpisodeTask(entry.name, alpha, sc, seed, render_mode, entry.options, entry.label)
-            for sc in self.scenarios
-            for entry, alpha in rows
-            for seed in self.seeds
-        ]
+        for sc in self.scenarios:
+            for entry, alpha in rows:
+                for seed in self.seeds:
+                    yield EpisodeTask(
+                        entry.name, alpha, sc, seed, render_mode, entry.options, entry.label
+                    )
+
+    def size(self) -> int:
+        """The number of episodes of the grid."""
+        return len(self.scenarios) * len(self.rows()) * len(self.seeds)
+
+    def placer(self) -> Callable[[tuple[str, float | None, str, int]], int | None]:
+        """A function giving an episode key's place in :meth:`tasks` (``None``: not in the
+        grid), without listing the grid."""
+        scenario_at = {sc.name: i for i, sc in enumerate(self.scenarios)}
+        row_at = {(entry.label, alpha): i for i, (entry, alpha) in enumerate(self.rows())}
+        seeds = self.seeds
+        seed_at = None if isinstance(seeds, range) else {s: i for i, s in enumerate(seeds)}
+        per_scenario = len(row_at) * len(seeds)
+
+        def place(key: tuple[str, float | None, str, int]) -> int | None:
+            policy, alpha, scenario, seed = key
+            s, r = scenario_at.get(scenario), row_at.get((policy, alpha))
+            k = (
+                (seeds.index(seed) if seed in seeds else None)
+                if seed_at is None
+                else seed_at.get(seed)
+            )
+            if s is None or r is None or k is None:
+                return None
+            return s * per_scenario + r * len(seeds) + k
+
+        return place
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> Sweep:
         """The same grid with ``overrides`` replaced in every scenario."""
@@ -142,10 +174,21 @@ class Sweep:
             "scenario": self.scenarios[0].name,
             "scenario_fields": scenario_fields(self.scenarios[0]),
             "scenarios": {s.name: scenario_fields(s) for s in self.scenarios},
-            "seeds": list(self.seeds),
+            "seeds": seed_list(self.seeds),
             "episodes": len(self.seeds),
             "sweep_file": self.source,
         }
+
+
+SEEDS_LISTED = 10_000
+"""Up to this many seeds, results.json lists them; more are ``{"start", "count"}``."""
+
+
+def seed_list(seeds: Sequence[int]) -> list[int] | dict[str, int]:
+    """``seeds`` as a list, or ``{"start": S, "count": K}`` for a long range."""
+    if isinstance(seeds, range) and len(seeds) > SEEDS_LISTED and seeds.step == 1:
+        return {"start": seeds.start, "count": len(seeds)}
+    return list(seeds)
 
 
 def scenario_fields(sc: Scenario) -> dict[str, Any]:
@@ -299,7 +342,7 @@ class _Reader:
                 raise self.fail(("alphas", i), str(err), alpha) from None
         return tuple(dict.fromkeys(float(a) for a in value))
 
-    def seeds(self, value: Any) -> tuple[int, ...]:
+    def seeds(self, value: Any) -> Sequence[int]:
         expected = "a list of seeds (integers >= 0) or {start = S, count = K}"
         if isinstance(value, dict):
             self.known(value, ("seeds",), SEED_KEYS)
@@ -310,7 +353,7 @@ class _Reader:
                     check_count(key, value[key], low)
                 except ValueError as err:
                     raise self.fail(("seeds", key), str(err)) from None
-            return tuple(range(value["start"], value["start"] + value["count"]))
+            return range(value["start"], value["start"] + value["count"])
         if not isinstance(value, list) or not value:
             got = "missing" if value is None else f"got {value!r}"
             raise self.fail(("seeds",), f"expected {expected}, {got}")

@@ -124,6 +124,24 @@ class World:
 
     # ------------------------------------------------------------------ construction
 
+    def close(self) -> None:
+        """Release the pymunk space (idempotent; the world cannot step after it).
+
+        pymunk 7 keeps each collision handler alive through a cffi handle to itself, a
+        cycle the garbage collector cannot see, and the handler holds the space: without
+        this every world would leak its space, bodies and callbacks (about 20 KB an
+        episode; ``benchmarks/bench_soak.py``). The callbacks are disarmed first, so that
+        freeing the space calls no Python."""
+        space = getattr(self, "_space", None)
+        if space is None:
+            return
+        space.on_collision(None, None, begin=pymunk.empty_callback, separate=pymunk.empty_callback)
+        for handler in getattr(space, "_handlers", {}).values():  # pymunk's own, 7.x
+            handler._userData = None
+            handler._space = None
+        getattr(space, "_handlers", {}).clear()
+        self._space = None
+
     def _add_walls(self, width: float, height: float) -> list[pymunk.Segment]:
         corners = [(0.0, 0.0), (width, 0.0), (width, height), (0.0, height)]
         walls = []

@@ -4,6 +4,7 @@ import csv
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import types
@@ -184,11 +185,10 @@ def test_an_episode_that_raises_is_one_failed_record_and_the_run_goes_on(tmp_pat
     (row,) = results.rows
     assert row["episodes"] == 3 and row["mpc_solves"] == 30  # NaN of the crash left out
     assert [f["seed"] for f in results.meta["failed_episodes"]] == [8]
-    partial = np.load(
-        tmp_path
-        / "trajectories"
-        / "test_evaluate-RaisesOnSeed_anone_paper-3r2o-max_steps-30-_s8.npz"
+    (path,) = (tmp_path / "trajectories").glob(
+        "test_evaluate-RaisesOnSeed~*_anone_paper-3r2o-max_steps-30-~*_s8-*.npz"
     )
+    partial = np.load(path)
     assert partial["robots"].shape == (3, 3, 2)  # reset + the two steps before the crash
 
 
@@ -388,10 +388,10 @@ def test_cli_out_writes_results_episodes_and_trajectories(tmp_path, capsys):
     assert float(episodes[2]["mean_solve_ms"]) == pytest.approx(0.9)
 
     files = sorted(p.name for p in (tmp_path / "trajectories").iterdir())
-    assert files == [
-        "random_anone_paper-3r2o-max_steps-30-_s7.npz", "random_anone_paper-3r2o-max_steps-30-_s8.npz",
-        "test_evaluate-Tagged_a0.9_paper-3r2o-max_steps-30-_s7.npz",
-        "test_evaluate-Tagged_a0.9_paper-3r2o-max_steps-30-_s8.npz",
+    stems = [re.sub(r"-[0-9a-f]{8}\.npz$", "", re.sub(r"~[0-9a-f]{8}", "~", f)) for f in files]
+    assert stems == [
+        "random_anone_paper-3r2o-max_steps-30-~_s7", "random_anone_paper-3r2o-max_steps-30-~_s8",
+        "test_evaluate-Tagged~_a0.9_paper-3r2o-max_steps-30-~_s7", "test_evaluate-Tagged~_a0.9_paper-3r2o-max_steps-30-~_s8",
     ]  # fmt: skip
     with np.load(tmp_path / "trajectories" / files[2]) as npz:
         assert set(npz.files) == {
@@ -413,12 +413,12 @@ def test_cli_plot_writes_the_trajectory_trade_off_and_comparison_figures(tmp_pat
             "--out", str(tmp_path), "--plot", "--quiet"]  # fmt: skip
     assert main(argv) == 0
     pngs = sorted(p.name for p in tmp_path.glob("*.png"))
-    assert pngs == [
-        "comparison_paper-3r2o-max_steps-30-.png",
-        "tradeoff_paper-3r2o-max_steps-30-.png",
-        "trajectory_random_anone_paper-3r2o-max_steps-30-_s7.png",
-        "trajectory_test_evaluate-Tagged_a0.99_paper-3r2o-max_steps-30-_s7.png",
-        "trajectory_test_evaluate-Tagged_a0.9_paper-3r2o-max_steps-30-_s7.png",
+    assert [unhashed(p) for p in pngs] == [
+        "comparison_paper-3r2o-max_steps-30-~.png",
+        "tradeoff_paper-3r2o-max_steps-30-~.png",
+        "trajectory_random_anone_paper-3r2o-max_steps-30-~_s7.png",
+        "trajectory_test_evaluate-Tagged~_a0.99_paper-3r2o-max_steps-30-~_s7.png",
+        "trajectory_test_evaluate-Tagged~_a0.9_paper-3r2o-max_steps-30-~_s7.png",
     ]
     for name in pngs:
         data = (tmp_path / name).read_bytes()
@@ -427,9 +427,14 @@ def test_cli_plot_writes_the_trajectory_trade_off_and_comparison_figures(tmp_pat
 
 def test_one_alpha_and_one_policy_write_no_trade_off_or_comparison_figure(tmp_path):
     run(policies=[TAGGED], overrides=FAST, out=tmp_path, plot=True)
-    assert [p.name for p in tmp_path.glob("*.png")] == [
-        "trajectory_test_evaluate-Tagged_a0.95_paper-3r2o-max_steps-30-_s7.png"
+    assert [unhashed(p.name) for p in tmp_path.glob("*.png")] == [
+        "trajectory_test_evaluate-Tagged~_a0.95_paper-3r2o-max_steps-30-~_s7.png"
     ]
+
+
+def unhashed(name):
+    """A file name without the hashes that make it unique (riskenv.results.episode_stem)."""
+    return re.sub(r"-[0-9a-f]{8}(\.\w+)$", r"\1", re.sub(r"~[0-9a-f]{8}", "~", name))
 
 
 def test_table_shows_rates_and_intervals_for_several_episodes():

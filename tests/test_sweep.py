@@ -59,7 +59,7 @@ def test_the_example_sweep_is_the_documented_grid():
     grid = parse((ROOT / "examples" / "sweep.toml").read_text(), "examples/sweep.toml")
     assert [p.label for p in grid.policies] == ["mpc", "mpc[horizon=12]", "rvo-risk", "orca"]
     assert dict(grid.policies[1].options) == {"horizon": 12}
-    assert grid.alphas == (0.9, 0.95, 0.99) and grid.seeds == tuple(range(7, 27))
+    assert grid.alphas == (0.9, 0.95, 0.99) and tuple(grid.seeds) == tuple(range(7, 27))
     scenarios = [(s.name, s.max_steps) for s in grid.scenarios]
     assert scenarios == [("paper-3r2o", 300), ("paper-5r4o[max_steps=300]", 300)]
     assert len(grid.tasks()) == 2 * (3 + 3 + 3 + 1) * 20
@@ -227,9 +227,11 @@ def test_processes_that_die_on_every_episode_are_not_respawned_for_each(tmp_path
     assert code == 1
     errors = [r["error"] for r in read_rows(out)]
     assert len(errors) == 10 and all(e.startswith("WorkerDied: ") for e in errors)
-    # the 4 in flight (2 × workers) died in the pool and again alone: the 6 left are not run
-    assert [e.startswith("WorkerDied: not run") for e in errors] == [False] * 4 + [True] * 6
-    assert len(log.read_text().split()) <= 2 + 4  # the 2 pool processes, then 4 alone
+    # a death takes only its own episode: once two have died twice, the rest are not run
+    not_run = [e.startswith("WorkerDied: not run") for e in errors]
+    assert not_run[:2] == [False, False] and sum(not_run) >= 6 and not_run == sorted(not_run)
+    # each episode run once and retried once, bar the ones in flight when the row was dropped
+    assert len(log.read_text().split()) <= 2 * (10 - sum(not_run)) + 2
 
 
 def test_a_policy_that_kills_its_workers_does_not_stop_the_next_row(tmp_path):
@@ -332,6 +334,7 @@ def test_the_ray_backend_starts_and_stops_ray_only_when_it_must(
 ):
     fake = FakeRay(initialised)
     monkeypatch.setitem(sys.modules, "ray", fake)
+    monkeypatch.setattr("riskenv.backends.check_reachable", lambda address: None)  # no head
     scenario = Scenario(n_robots=1, n_obstacles=0, max_steps=3)
     tasks = [EpisodeTask("random", None, scenario, seed) for seed in (7, 8)]
     found = {}

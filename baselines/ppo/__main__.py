@@ -80,10 +80,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from baselines.ppo.shaping import Shaping
     from baselines.ppo.training import InitError, TrainConfig, train
+    from riskenv.report import check_directory
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         parser.error(f"--out {args.out!r} exists and is not a directory")
+    try:  # before training, not at its first save
+        check_directory(out)
+    except ValueError as err:
+        parser.error(str(err))
     try:
         config = TrainConfig(
             scenarios=tuple(args.scenario), eval_scenario=args.eval_scenario,
