@@ -327,7 +327,7 @@ def _execute(
     config: Evaluation, out: Path | None, progress: bool, command: str | None, resume: bool
 ) -> Results:
     grid = config.grid()
-    if resume and out is not None:  # an older run in out may have named an overridden scenario otherwise
+    if resume and out is not None:  # an older run may have named an overridden scenario otherwise
         grid = recorded_names(out, grid)
     fps = max(1, round(1.0 / grid.scenarios[0].dt))
     backend = make_backend(config.backend, config.workers, config.address, config.video, fps,

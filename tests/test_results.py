@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 
 import pytest
 
@@ -40,7 +41,11 @@ def test_a_scenario_with_overrides_is_named_by_them_everywhere(tmp_path):
     assert list(meta["scenarios"]) == [name] and meta["scenarios"][name]["sigma_meas"] == 0.5
     assert list(json.loads((tmp_path / "scenarios.json").read_text())) == [name]
     (npz,) = (tmp_path / "trajectories").iterdir()
-    assert npz.name == "random_anone_paper-3r2o-sigma_meas-0.5-max_steps-6-_s7.npz"
+    assert re.fullmatch(
+        r"random_anone_paper-3r2o-sigma_meas-0\.5-max_steps-6-~[0-9a-f]{8}_s7-[0-9a-f]{8}"
+        r"\.npz",
+        npz.name,
+    )  # a slug and hashes: no two rows share a file
 
 
 def test_the_name_lists_every_difference_from_the_preset_once():

@@ -5,6 +5,7 @@ import csv
 import logging
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -157,21 +158,29 @@ def test_report_redraws_the_summary_and_figures_from_the_files(one_process, tmp_
     assert "| sweep_policies:Steady[gain=0.5] | crossing[max_steps=10]   | 0.99 |" in done.stdout
     assert (out / "summary.csv").read_text() == (one_process / "summary.csv").read_text()
     pngs = sorted(p.name for p in out.glob("*.png"))
-    assert pngs == ["comparison_crossing-max_steps-10-.png", "comparison_paper-3r2o-max_steps-15-.png",
-                    "tradeoff_crossing-max_steps-10-.png", "tradeoff_paper-3r2o-max_steps-15-.png"]  # fmt: skip
+    assert [unhashed(p) for p in pngs] == [
+        "comparison_crossing-max_steps-10-~.png", "comparison_paper-3r2o-max_steps-15-~.png",
+        "tradeoff_crossing-max_steps-10-~.png", "tradeoff_paper-3r2o-max_steps-15-~.png"]  # fmt: skip
     assert all((out / p).read_bytes().startswith(b"\x89PNG") for p in pngs)
     assert run_cli("riskenv.report", str(tmp_path / "empty")).returncode == 2
+
+
+def unhashed(name):
+    """A file name without the hashes that make it unique (riskenv.results.slug)."""
+    return re.sub(r"-[0-9a-f]{8}(\.\w+)$", r"\1", re.sub(r"~[0-9a-f]{8}", "~", name))
 
 
 def test_plot_draws_the_summary_figures_of_every_scenario(tmp_path):
     code, out = run_sweep(tmp_path, GRID.replace("count = 3", "count = 1"), "--plot")
     assert code == 0
-    names = {p.name for p in out.glob("*.png")}
+    names = {unhashed(p.name) for p in out.glob("*.png")}
     assert {
-        "tradeoff_crossing-max_steps-10-.png",
-        "comparison_paper-3r2o-max_steps-15-.png",
+        "tradeoff_crossing-max_steps-10-~.png",
+        "comparison_paper-3r2o-max_steps-15-~.png",
     } <= names
-    assert "trajectory_sweep_policies-Steady-gain-0.5-_a0.99_crossing-max_steps-10-_s3.png" in names
+    assert (
+        "trajectory_sweep_policies-Steady-gain-0.5-~_a0.99_crossing-max_steps-10-~_s3.png" in names
+    )
 
 
 # ----------------------------------------------------------------------------- faults
