@@ -43,10 +43,10 @@ class Simulation:
         self.world: World | None = None
 
     def close(self) -> None:
-        """Release the world of the last episode, if any (:meth:`World.close`)."""
+        """Release the physics of the last episode, if any (:meth:`World.close`): its
+        state and metrics can still be read, but it cannot step until ``reset``."""
         if self.world is not None:
             self.world.close()
-            self.world = None
 
     def reset(
         self, layout: Layout, motion: np.random.Generator, sensing: np.random.Generator
@@ -54,7 +54,7 @@ class Simulation:
         """Start from ``layout``; ``motion`` drives obstacle noise, ``sensing`` measurements."""
         sc = self.scenario
         self._motion, self._sensing = motion, sensing
-        self.close()
+        self.close()  # the last episode's space, released
         self.world = World(
             sc.workspace, sc.robot_radius, sc.obstacle_radius, layout.starts,
             layout.obstacle_positions, sc.dt, sc.physics_substeps,

@@ -276,6 +276,8 @@ class World:
 
         Commands for parked robots are ignored (parked robots do not move).
         """
+        if self._space is None:
+            raise RuntimeError("this world was closed (env.close()); call reset() first")
         commands = np.vstack([robot_velocities, obstacle_velocities])
         coasting = np.array([b.velocity for b in self._bodies]).reshape(-1, 2)
         n = self.substeps
