@@ -47,7 +47,10 @@ def test_values_are_read_as_toml_else_as_text():
         (["--set", "sigma_meas"], "--set takes KEY=VALUE, got 'sigma_meas'"),
         (["--set", "=3"], "--set takes KEY=VALUE, got '=3'"),
         (["--set", "sigma_meas=-1"], "scenario sigma_meas must be a number in [0, 1000], got -1"),
-        (["--set", "sigma_meas=high"], "scenario sigma_meas must be a number in [0, 1000], got 'high'"),
+        (
+            ["--set", "sigma_meas=high"],
+            "scenario sigma_meas must be a number in [0, 1000], got 'high'",
+        ),
         (["--set", "n_robots=2.5"], "scenario n_robots must be an integer in [1, 1000], got 2.5"),
         (["--set", "name=x"], "--set name: a scenario's name follows from its settings"),
         (["--set", "dt=0.1", "--set", "dt=0.2"], "--set dt is given twice (0.1 and 0.2)"),
