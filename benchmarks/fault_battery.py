@@ -690,11 +690,7 @@ def directory_cases() -> list[Case]:
         return action
 
     cases += [
-        Case(
-            "directory",
-            "resume other max-steps",
-            other(["--policy", "random", "--max-steps", "4"], "max_steps"),
-        ),
+        Case("directory", "resume other max-steps: rows of their own", _other_steps, "ok"),
         Case("directory", "no flag over episodes", _plain_again),
         Case("directory", "episodes.csv a directory", _csv_is_dir),
         Case(
@@ -706,6 +702,16 @@ def directory_cases() -> list[Case]:
     ]
     cases[-1].action = _resume_ok
     return cases
+
+
+def _other_steps(tmp: Path) -> Outcome:
+    out = _episodes_dir(tmp)
+    argv = ["--policy", "random", "--out", str(out), "--resume", "--max-steps", "4", "--quiet"]
+    result = cli_case(argv, "ok")(tmp)
+    with open(out / "episodes.csv", newline="") as f:
+        names = sorted({r["scenario"] for r in csv.DictReader(f)})
+    ok = result.passed and names == ["paper-3r2o[max_steps=3]", "paper-3r2o[max_steps=4]"]
+    return Outcome(ok, f"{result.detail} scenarios {names}")
 
 
 def _plain_again(tmp: Path) -> Outcome:

@@ -356,3 +356,56 @@ def test_two_workers_run_from_stdin_a_script_without_guard_and_python_c(tmp_path
                           env=ENV, timeout=180, check=False)  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert "errors ['', '', '', ''] 4" in done.stdout
+
+
+# ------------------------------------------------------------------ bad input, fast
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--resume", "--overwrite", "--out", "{tmp}"], "--resume and --overwrite contradict"),
+        (["--scenario", ""], "--scenario must not be empty, got ''"),
+        (["--policy", " "], "--policy must not be empty, got ' '"),
+        (["--out", ""], "--out must not be empty"),
+        (["--policy", "os:getcwd"], "policy 'os:getcwd' builds a str, not a policy"),
+        (["--max-steps", "10000000"], "max-steps must be at most 1000000"),
+        (["--episode-timeout", "-1"], "episode-timeout must be a number of seconds >= 0"),
+        (["--out", "/proc/riskenv"], "--out '/proc/riskenv' cannot be used as a directory"),
+    ],
+)
+def test_contradictory_or_empty_cli_values_exit_2(tmp_path, capsys, argv, message):
+    with pytest.raises(SystemExit) as exit_:
+        main([a.replace("{tmp}", str(tmp_path)) for a in argv] + ["--quiet"])
+    assert exit_.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"alphas": "0.9"}, "alphas must be a number or a list of numbers, got '0.9'"),
+        ({"sweep": "examples/sweep.toml", "policies": ["random"]}, "leave out policies"),
+        ({"episodes": "3"}, "episodes must be an integer >= 1, got '3'"),
+        ({"policies": [3]}, "policies must be a policy name or a list of names, got [3]"),
+        ({"plot": "yes"}, "plot must be True or False, got 'yes'"),
+        ({"episode_timeout": -1}, "episode_timeout must be a number of seconds > 0"),
+        ({"overrides": {"v_max": 1e9}}, "v_max must be a number in (0, 100], got 1000000000.0"),
+    ],
+)
+def test_run_checks_its_argument_types_and_conflicts(kwargs, message):
+    with pytest.raises(ValueError) as err:
+        run(**{"policies": ["random"], **kwargs})
+    assert message in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "kind", ["bool", "bool-list", "complex", "str", "datetime", "datetime64", "object", "none"]
+)
+def test_actions_that_are_not_real_numbers_fail_naming_the_agent(kind):
+    from riskenv.episodes import EpisodeTask, run_episode
+
+    sc = riskenv.scenarios.get("paper-3r2o").replace(max_steps=3)
+    task = EpisodeTask("fault_policies:BadAction", 0.9, sc, 7, options=(("kind", kind),))
+    error = run_episode(task).record.error
+    assert error.startswith("ValueError: action for robot_0 must be real numbers (vx, vy) in m/s")
