@@ -5,6 +5,7 @@ import csv
 import logging
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -59,7 +60,7 @@ def test_the_example_sweep_is_the_documented_grid():
     grid = parse((ROOT / "examples" / "sweep.toml").read_text(), "examples/sweep.toml")
     assert [p.label for p in grid.policies] == ["mpc", "mpc[horizon=12]", "rvo-risk", "orca"]
     assert dict(grid.policies[1].options) == {"horizon": 12}
-    assert grid.alphas == (0.9, 0.95, 0.99) and grid.seeds == tuple(range(7, 27))
+    assert grid.alphas == (0.9, 0.95, 0.99) and tuple(grid.seeds) == tuple(range(7, 27))
     scenarios = [(s.name, s.max_steps) for s in grid.scenarios]
     assert scenarios == [("paper-3r2o", 300), ("paper-5r4o[max_steps=300]", 300)]
     assert len(grid.tasks()) == 2 * (3 + 3 + 3 + 1) * 20
@@ -157,21 +158,29 @@ def test_report_redraws_the_summary_and_figures_from_the_files(one_process, tmp_
     assert "| sweep_policies:Steady[gain=0.5] | crossing[max_steps=10]   | 0.99 |" in done.stdout
     assert (out / "summary.csv").read_text() == (one_process / "summary.csv").read_text()
     pngs = sorted(p.name for p in out.glob("*.png"))
-    assert pngs == ["comparison_crossing-max_steps-10-.png", "comparison_paper-3r2o-max_steps-15-.png",
-                    "tradeoff_crossing-max_steps-10-.png", "tradeoff_paper-3r2o-max_steps-15-.png"]  # fmt: skip
+    assert [unhashed(p) for p in pngs] == [
+        "comparison_crossing-max_steps-10-~.png", "comparison_paper-3r2o-max_steps-15-~.png",
+        "tradeoff_crossing-max_steps-10-~.png", "tradeoff_paper-3r2o-max_steps-15-~.png"]  # fmt: skip
     assert all((out / p).read_bytes().startswith(b"\x89PNG") for p in pngs)
     assert run_cli("riskenv.report", str(tmp_path / "empty")).returncode == 2
+
+
+def unhashed(name):
+    """A file name without the hashes that make it unique (riskenv.results.slug)."""
+    return re.sub(r"-[0-9a-f]{8}(\.\w+)$", r"\1", re.sub(r"~[0-9a-f]{8}", "~", name))
 
 
 def test_plot_draws_the_summary_figures_of_every_scenario(tmp_path):
     code, out = run_sweep(tmp_path, GRID.replace("count = 3", "count = 1"), "--plot")
     assert code == 0
-    names = {p.name for p in out.glob("*.png")}
+    names = {unhashed(p.name) for p in out.glob("*.png")}
     assert {
-        "tradeoff_crossing-max_steps-10-.png",
-        "comparison_paper-3r2o-max_steps-15-.png",
+        "tradeoff_crossing-max_steps-10-~.png",
+        "comparison_paper-3r2o-max_steps-15-~.png",
     } <= names
-    assert "trajectory_sweep_policies-Steady-gain-0.5-_a0.99_crossing-max_steps-10-_s3.png" in names
+    assert (
+        "trajectory_sweep_policies-Steady-gain-0.5-~_a0.99_crossing-max_steps-10-~_s3.png" in names
+    )
 
 
 # ----------------------------------------------------------------------------- faults
@@ -227,9 +236,11 @@ def test_processes_that_die_on_every_episode_are_not_respawned_for_each(tmp_path
     assert code == 1
     errors = [r["error"] for r in read_rows(out)]
     assert len(errors) == 10 and all(e.startswith("WorkerDied: ") for e in errors)
-    # the 4 in flight (2 × workers) died in the pool and again alone: the 6 left are not run
-    assert [e.startswith("WorkerDied: not run") for e in errors] == [False] * 4 + [True] * 6
-    assert len(log.read_text().split()) <= 2 + 4  # the 2 pool processes, then 4 alone
+    # a death takes only its own episode: once two have died twice, the rest are not run
+    not_run = [e.startswith("WorkerDied: not run") for e in errors]
+    assert not_run[:2] == [False, False] and sum(not_run) >= 6 and not_run == sorted(not_run)
+    # each episode run once and retried once, bar the ones in flight when the row was dropped
+    assert len(log.read_text().split()) <= 2 * (10 - sum(not_run)) + 2
 
 
 def test_a_policy_that_kills_its_workers_does_not_stop_the_next_row(tmp_path):
@@ -332,6 +343,7 @@ def test_the_ray_backend_starts_and_stops_ray_only_when_it_must(
 ):
     fake = FakeRay(initialised)
     monkeypatch.setitem(sys.modules, "ray", fake)
+    monkeypatch.setattr("riskenv.backends.check_reachable", lambda address: None)  # no head
     scenario = Scenario(n_robots=1, n_obstacles=0, max_steps=3)
     tasks = [EpisodeTask("random", None, scenario, seed) for seed in (7, 8)]
     found = {}
