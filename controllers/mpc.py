@@ -116,6 +116,15 @@ class MPCConfig:
         if not isinstance(self.weights, CostWeights):
             raise ValueError(f"MPC weights must be a CostWeights, got {self.weights!r}")
         object.__setattr__(self, "belief", belief_config(self.belief, "MPC"))
+        if isinstance(self.safety, Mapping):  # e.g. --option 'safety={enabled=false}'
+            known = {f.name for f in dataclasses.fields(SafetyConfig)}
+            unknown = sorted(set(self.safety) - known)
+            if unknown:
+                raise ValueError(
+                    f"MPC safety: unknown field(s) {', '.join(map(repr, unknown))}; "
+                    f"fields are: {', '.join(sorted(known))}"
+                )
+            object.__setattr__(self, "safety", SafetyConfig(**self.safety))
         if not isinstance(self.safety, SafetyConfig):
             raise ValueError(f"MPC safety must be a SafetyConfig, got {self.safety!r}")
 

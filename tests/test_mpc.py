@@ -216,3 +216,13 @@ def test_the_other_starts_find_the_way_round_two_obstacles():
     default, single = _episode(sc, 7), _episode(sc, 7, warm_starts=("shifted",))
     assert default.record.success and single.record.success
     assert default.record.time_to_finish_s <= 10.0 < single.record.time_to_finish_s
+
+
+def test_belief_and_safety_may_be_given_as_mappings():
+    """As the CLI's --option 'belief={model="cv"}' and 'safety={enabled=false}' give them."""
+    config = MPCConfig(belief={"model": "cv"}, safety={"enabled": False})
+    assert config.belief.model == "cv" and config.safety.enabled is False
+    with pytest.raises(ValueError, match=r"MPC safety: unknown field\(s\) 'enabld'; fields are: "):
+        MPCConfig(safety={"enabld": False})
+    with pytest.raises(ValueError, match=r"MPC belief: unknown field\(s\) 'modl'; fields are: "):
+        MPCConfig(belief={"modl": "cv"})
