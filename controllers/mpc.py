@@ -66,10 +66,12 @@ class MPCConfig:
         warm_starts: the starts a solve runs from, the lowest cost winning, from
             ``WARM_STARTS``: ``"shifted"`` (the last plan shifted one step, the paper's
             only start), ``"goal"`` (straight at the goal at v_max) and ``"stop"``
-            (standing still). Beyond the paper: from its one start, a robot caught
-            between two obstacles it cannot pass between keeps the detour it began
-            (paper-3r2o seed 7 at α 0.99 took 18 s instead of 8.6 s); the other starts
-            find the way round behind them. The starts after the first are skipped
+            (standing still); the default is ``("shifted", "stop")``. Beyond the
+            paper: from its one start, a robot caught between two obstacles it cannot
+            pass between keeps the detour it began (paper-3r2o seed 7 at α 0.99 took
+            18 s instead of 8.6 s); from standing still it finds that waiting for them
+            to pass is cheaper (``"goal"`` adds nothing on that seed, at a third more
+            solve time). The starts after the first are skipped
             when it converged clear of every penalty (then it is the global minimum);
             the solve time, iterations and evaluations count every start (at most
             ``max_iterations`` each).
@@ -84,7 +86,7 @@ class MPCConfig:
     weights: CostWeights = field(default_factory=CostWeights)
     belief: BeliefConfig = field(default_factory=BeliefConfig)
     solver: str = DEFAULT_SOLVER
-    warm_starts: tuple[str, ...] = WARM_STARTS
+    warm_starts: tuple[str, ...] = ("shifted", "stop")
     safety: SafetyConfig = field(default_factory=SafetyConfig)
 
     def __post_init__(self) -> None:

@@ -105,8 +105,8 @@ def test_closed_loop_on_paper_3r2o_succeeds_without_collisions_and_replays():
     assert len(stats["solve_times_s"]) == len(stats["iterations"]) == n_solves
     assert len(stats["solve_outcomes"]) == n_solves and "failed" not in stats["solve_outcomes"]
     assert set(stats["solve_outcomes"]) <= {"converged", "iteration cap", "stalled"}
-    # the paper's cap of 18 per start, for each of the three warm starts
-    assert max(stats["iterations"]) <= 18 * 3 and sum(stats["iterations"]) > 0
+    # the paper's cap of 18 per start, for each of the two warm starts
+    assert max(stats["iterations"]) <= 18 * 2 and sum(stats["iterations"]) > 0
     second, actions_b = run(env, RiskBoundedMPC(), seed=7)
     np.testing.assert_equal(first.as_dict(), second.as_dict())
     for a, b in zip(actions_a, actions_b, strict=True):
@@ -157,8 +157,8 @@ def test_the_solver_option_picks_the_solver_and_both_close_the_loop(monkeypatch)
         metrics, actions = run(env, policy, seed=7)
         stats = policy.statistics()
         assert metrics.collisions == 0 and stats["solver_failures"] == 0
-        solves = sum(len(a) for a in actions)  # one to three starts per solve
-        assert set(calls) == {solver} and solves <= len(calls) <= 3 * solves
+        solves = sum(len(a) for a in actions)  # one or two starts per solve
+        assert set(calls) == {solver} and solves <= len(calls) <= 2 * solves
         assert len(stats["evaluations"]) == solves
         assert all(e >= i for e, i in zip(stats["evaluations"], stats["iterations"], strict=True))
         calls.clear()
@@ -192,7 +192,7 @@ def test_bad_warm_starts_are_named(starts):
 
 def test_one_warm_start_may_be_given_by_name():
     assert MPCConfig(warm_starts="goal").warm_starts == ("goal",)
-    assert MPCConfig().warm_starts == ("shifted", "goal", "stop")
+    assert MPCConfig().warm_starts == ("shifted", "stop")
 
 
 def _episode(scenario, seed, **options):
@@ -211,7 +211,7 @@ def test_without_a_penalty_the_other_starts_are_skipped():
 
 def test_the_other_starts_find_the_way_round_two_obstacles():
     """paper-3r2o seed 7 at α 0.99: from its one start robot_2 keeps a detour round the
-    top of the room (18 s); with the goal and stop starts it passes behind the obstacles."""
+    top of the room (18 s); with the stop start it waits for the obstacles to pass."""
     sc = riskenv.scenarios.get("paper-3r2o")
     default, single = _episode(sc, 7), _episode(sc, 7, warm_starts=("shifted",))
     assert default.record.success and single.record.success
