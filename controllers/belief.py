@@ -20,7 +20,7 @@ from scipy.stats import chi2
 from controllers import kalman as batch
 from controllers.motion import constant_velocity_model, reflected_step
 from riskenv import Scenario
-from riskenv.checks import is_integer, is_number
+from riskenv.checks import from_fields, is_integer, is_number
 
 MODELS = ("reflect", "cv")
 """Belief models: ``"reflect"`` knows the walls and the speed cap (:mod:`controllers.motion`);
@@ -91,14 +91,7 @@ def belief_config(value: object, owner: str) -> BeliefConfig:
     if isinstance(value, BeliefConfig):
         return value
     if isinstance(value, Mapping):
-        known = {f.name for f in fields(BeliefConfig)}
-        unknown = sorted(set(value) - known)
-        if unknown:
-            raise ValueError(
-                f"{owner} belief: unknown field(s) {', '.join(map(repr, unknown))}; "
-                f"fields are: {', '.join(sorted(known))}"
-            )
-        return BeliefConfig(**value)
+        return from_fields(value, BeliefConfig, f"{owner} belief")
     raise ValueError(
         f"{owner} belief must be a BeliefConfig or a mapping of its fields, got {value!r}"
     )

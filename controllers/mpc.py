@@ -28,7 +28,7 @@ from controllers.risk import B_OBS, ellipse_inflation, kappa, r_rr, r_safe
 from controllers.safety import SafetyConfig, SafetyGuard, resolve
 from controllers.solver import DEFAULT_SOLVER, SOLVERS, SolveResult, solve
 from riskenv import Circle, Polyline
-from riskenv.checks import is_integer, is_number
+from riskenv.checks import from_fields, is_integer, is_number
 from riskenv.policy import configure
 from riskenv.render import PALETTE
 
@@ -119,14 +119,7 @@ class MPCConfig:
             raise ValueError(f"MPC weights must be a CostWeights, got {self.weights!r}")
         object.__setattr__(self, "belief", belief_config(self.belief, "MPC"))
         if isinstance(self.safety, Mapping):  # e.g. --option 'safety={enabled=false}'
-            known = {f.name for f in dataclasses.fields(SafetyConfig)}
-            unknown = sorted(set(self.safety) - known)
-            if unknown:
-                raise ValueError(
-                    f"MPC safety: unknown field(s) {', '.join(map(repr, unknown))}; "
-                    f"fields are: {', '.join(sorted(known))}"
-                )
-            object.__setattr__(self, "safety", SafetyConfig(**self.safety))
+            object.__setattr__(self, "safety", from_fields(self.safety, SafetyConfig, "MPC safety"))
         if not isinstance(self.safety, SafetyConfig):
             raise ValueError(f"MPC safety must be a SafetyConfig, got {self.safety!r}")
 
@@ -251,7 +244,7 @@ class RiskBoundedMPC:
                     for c, r in zip(problem.obstacle_means[0], problem.r_safe[0], strict=True)
                 )
             shifted = np.vstack([self._plans[i][1:], self._plans[i][-1:]])
-            commands = self._solve(i, problem)
+            commands = self._solve(i, problem, shifted)
             if self._guard is not None:  # the hard check of the first step (issue 12)
                 commands = self._guard.filter(
                     i, problem, commands, shifted, self._weights(problem),
@@ -324,12 +317,12 @@ class RiskBoundedMPC:
         scale = 1.0 / max(1.0, float(np.hypot(*(problem.goal - problem.position)))) ** 2
         return dataclasses.replace(w, goal=w.goal * scale, terminal=w.terminal * scale)
 
-    def _solve(self, i: int, problem: PlanningProblem) -> np.ndarray:
+    def _solve(self, i: int, problem: PlanningProblem, shifted: np.ndarray) -> np.ndarray:
         """Minimise from each warm start with :func:`controllers.solver.solve` and keep
         the lowest cost; if every start fails, fall back to the shifted plan (or stop,
         if that is not finite) and count a failure. Iterations and evaluations add up
-        over the starts; the outcome is the winner's."""
-        shifted = np.vstack([self._plans[i][1:], self._plans[i][-1:]])
+        over the starts; the outcome is the winner's. ``shifted``: robot i's last plan
+        shifted one step."""
         if not np.all(np.isfinite(shifted)):
             shifted = np.zeros_like(shifted)
         cfg, start = self.config, time.perf_counter()
