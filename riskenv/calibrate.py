@@ -186,6 +186,20 @@ def summarise(
         flags = o.trajectory["manoeuvres"]
         for bit, name in MANOEUVRES.items():
             kinds[name] += int(np.count_nonzero(flags & bit))
+    measures = (("disc", ""), ("mahalanobis", "mahalanobis_"))
+    n_alphas = len(alphas)
+    # per measure and category, the coverage (A,) and its interval (A, 2), once for all α
+    summary = {
+        (measure, category): (
+            counts.coverage(measure, category) if good else np.full(n_alphas, np.nan),
+            coverage.interval(counts, measure, category, weights)
+            if good
+            else np.full((n_alphas, 2), np.nan),
+        )
+        for measure, _ in measures
+        for category in SUMMARY
+    }
+    by_step = {measure: counts.by_step(measure) for measure, _ in measures}
     rows = []
     for a_index, alpha in enumerate(alphas):
         row: dict[str, Any] = {
@@ -195,27 +209,20 @@ def summarise(
             "episodes": len(outcomes),
             "samples": counts.samples("all"),
         }
-        for measure, prefix in (("disc", ""), ("mahalanobis", "mahalanobis_")):
+        for measure, prefix in measures:
             for category in SUMMARY:
                 key = prefix + NAMES[category]
-                value = counts.coverage(measure, category)[a_index] if good else np.nan
-                ci = (
-                    coverage.interval(counts, measure, category, weights)[a_index]
-                    if good
-                    else [np.nan] * 2
-                )
-                row[key], row[f"{key}_ci95"] = float(value), [float(ci[0]), float(ci[1])]
+                value, ci = summary[measure, category]
+                row[key] = float(value[a_index])
+                row[f"{key}_ci95"] = [float(ci[a_index, 0]), float(ci[a_index, 1])]
                 if not prefix:
                     row[f"samples_{category}"] = counts.samples(category)
-            row[f"{prefix}by_step"] = [float(v) for v in counts.by_step(measure)[:, a_index]]
+            row[f"{prefix}by_step"] = [float(v) for v in by_step[measure][:, a_index]]
         row["manoeuvres"] = dict(kinds)
         row["episodes_with_collision"] = sum(o.record.collisions > 0 for o in good)
         row["failed_episodes"] = len(outcomes) - len(good)
         rows.append(row)
     return rows
-
-
-SCALARS = ("policy", "scenario", "alpha", "episodes", "samples")
 
 
 def csv_columns(rows: Sequence[dict[str, Any]]) -> list[str]:
