@@ -1,4 +1,5 @@
-"""The hard first-step check (controllers.safety): geometry, escalation, the induction."""
+"""The hard first-step check (controllers.safety, controllers.step_paths): geometry,
+escalation, the induction."""
 
 import dataclasses
 import math
@@ -16,12 +17,10 @@ from controllers.safety import (
     SafetyConfig,
     SafetyGuard,
     TeamCheck,
-    coast_velocity,
     obstacle_clearance,
-    polyline_distance,
     resolve,
-    step_path,
 )
+from controllers.step_paths import coast_velocity, polyline_distance, step_path
 
 DT, N_SUB, R = 0.2, 8, 0.25
 H = DT / N_SUB
