@@ -35,6 +35,26 @@ def min_cross_distance(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.einsum("ijk,ijk->ij", d, d).min()))
 
 
+def after_obstacle_hit(collisions: np.ndarray, window: float = 1.0) -> np.ndarray:
+    """(k,) bool per row of ``trajectory()["collisions"]`` (time, robot, kind, other): a
+    robot–robot or robot–wall contact that began within ``window`` s after an obstacle
+    hit one of its robots (at the same time or before). Such a robot was pushed: its
+    planner's check covers its own commands, not an obstacle's push (README, Safety)."""
+    collisions = np.asarray(collisions, dtype=float).reshape(-1, 4)
+    if not (math.isfinite(window) and window >= 0):
+        raise ValueError(f"window must be a number of seconds >= 0, got {window!r}")
+    obstacle, robot = COLLISION_KINDS.index("obstacle"), COLLISION_KINDS.index("robot")
+    hits = collisions[collisions[:, 2] == obstacle]
+    out = np.zeros(len(collisions), dtype=bool)
+    for k, (time, who, kind, other) in enumerate(collisions):
+        if kind == obstacle:
+            continue
+        robots = {who, other} if kind == robot else {who}
+        lag = time - hits[np.isin(hits[:, 1], list(robots)), 0]
+        out[k] = bool(((lag >= 0) & (lag <= window)).any())
+    return out
+
+
 @dataclass(frozen=True)
 class EpisodeMetrics:
     """One episode's results. ``nan`` where a quantity is undefined.

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import fixed_env
 
-from riskenv.metrics import EpisodeRecorder
+from riskenv.metrics import EpisodeRecorder, after_obstacle_hit
 from riskenv.world import CollisionEvent
 
 
@@ -79,3 +79,20 @@ def test_env_feeds_the_recorder_with_ground_truth():
     assert m.min_d_rr_m == pytest.approx(2.0)
     assert m.min_d_ro_m == pytest.approx(4.0)  # the still obstacle at (8, 5) vs (4, 5)
     assert m.path_length_m == pytest.approx((2.0, 2.0))
+
+
+def test_contacts_after_an_obstacle_hit_are_told_apart():
+    # (time s, robot, kind 0 robot / 1 obstacle / 2 wall, other)
+    events = np.array([
+        [1.0, 2, 1, 0],  # obstacle 0 hits robot 2
+        [1.4, 2, 2, -1],  # robot 2 at the wall 0.4 s later: pushed
+        [1.5, 0, 0, 2],  # robot 0 meets robot 2 (the other party was hit): pushed
+        [2.5, 2, 2, -1],  # 1.5 s after the hit: its own
+        [0.5, 1, 2, -1],  # before any hit: its own
+        [1.2, 3, 0, 4],  # neither robot was hit: its own
+    ])  # fmt: skip
+    assert after_obstacle_hit(events).tolist() == [False, True, True, False, False, False]
+    assert after_obstacle_hit(events, window=2.0)[3]
+    assert after_obstacle_hit(np.zeros((0, 4))).shape == (0,)
+    with pytest.raises(ValueError, match="window must be a number of seconds >= 0, got -1"):
+        after_obstacle_hit(events, window=-1)
