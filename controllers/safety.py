@@ -49,10 +49,6 @@ from riskenv.checks import is_number
 TOLERANCE = 1e-9
 """Slack (m) below zero still counted safe: round-off of equal sums computed twice."""
 
-SLIDE_INSET = 1e-6
-"""How far (m) inside the wall box a slid step ends, so that rounding the command to
-float32 (the environment's action type) cannot take it out."""
-
 
 @dataclass(frozen=True)
 class SafetyConfig:
@@ -122,7 +118,6 @@ class TeamCheck:
         self.limits = np.minimum(distance, np.minimum(stop, stop.T))  # ℓ per pair, symmetric
         self._lower = np.minimum(lower, self.paths.min(axis=1))  # grown to hold the stop path
         self._upper = np.maximum(upper, self.paths.max(axis=1))
-        self._box = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
 
     def path(self, i: int, command: np.ndarray) -> np.ndarray:
         """(4, 2) path of robot i under velocity ``command`` (m/s)."""
@@ -138,19 +133,6 @@ class TeamCheck:
     def safe(self, i: int, command: np.ndarray) -> bool:
         """Whether robot i's step under ``command`` keeps every limit."""
         return min(self.slack(i, command)) >= -TOLERANCE
-
-    def slide(self, i: int, command: np.ndarray) -> np.ndarray:
-        """``command`` (m/s) without the part, per axis, that takes robot i's step out of
-        the wall box: the step slides along the wall instead of stopping at it. A robot
-        already outside (its coast took it there) goes no further out than stopping."""
-        n, p, c = self._substeps, self._p0[i], self._coast[i]
-        lo, hi = self._box[0] - p, self._box[1] - p
-        # the step's vertices that move with d: p_0 + d and p_0 + (n·d − c)/(n − 1)
-        low = np.maximum(lo, (lo + c / (n - 1)) * (n - 1) / n)
-        high = np.minimum(hi, (hi + c / (n - 1)) * (n - 1) / n)
-        low, high = np.minimum(low + SLIDE_INSET, 0.0), np.maximum(high - SLIDE_INSET, 0.0)
-        # (d = 0 is stopping: always admissible, so each axis keeps an interval around 0)
-        return np.clip(self._dt * np.asarray(command, dtype=float), low, high) / self._dt
 
     def commit(self, i: int, command: np.ndarray) -> None:
         """Record robot i's applied command: later robots check against its path."""
@@ -207,11 +189,10 @@ def _applied(commands: np.ndarray) -> np.ndarray:
     return out
 
 
-RESOLUTIONS = ("continuation", "shifted", "slid", "scaled", "stop", "solution", "unresolved")
-"""How an intervention ended: the re-solve, a candidate (``slid``: a solution's first
-command without what leaves the wall box; ``solution``: the first solve, safe only if the
-check failed on its float32 rounding, never in practice), or ``unresolved``: no candidate
-safe, the least unsafe applied (the induction rules it out)."""
+RESOLUTIONS = ("continuation", "shifted", "scaled", "stop", "solution", "unresolved")
+"""How an intervention ended: the re-solve, a candidate (``solution``: the first solve,
+safe only if the check failed on its float32 rounding, never in practice), or
+``unresolved``: no candidate safe, the least unsafe applied (the induction rules it out)."""
 
 
 class SafetyGuard:
@@ -222,8 +203,7 @@ class SafetyGuard:
     Escalation when the solution's first step is unsafe (one *intervention*): (1) re-solve
     from the solution with the robot and wall weights raised by ``continuation``; (2) the
     cheapest safe candidate (the MPC cost) among the re-solved and the first solution,
-    the previous plan shifted, both solutions slid along the walls
-    (:meth:`TeamCheck.slide`), the first command scaled by each of ``scales``, and
+    the previous plan shifted, the first command scaled by each of ``scales``, and
     stopping (always safe, by the induction of the module docstring).
     """
 
@@ -284,9 +264,6 @@ class SafetyGuard:
         candidates = [("solution", plan), ("shifted", _applied(shifted))]
         if again is not None:
             candidates.insert(0, ("continuation", _applied(again)))
-        for _, c in candidates[:-1]:  # the solutions, slid along the walls
-            slid = np.vstack([self.team.slide(i, c[0]), c[1:]])
-            candidates.append(("slid", _applied(slid)))
         for s in self.config.scales:
             candidates.append(("scaled", _applied(np.vstack([s * plan[:1], plan[1:]]))))
         candidates.append(("stop", np.vstack([np.zeros((1, 2)), plan[1:]])))
@@ -302,12 +279,12 @@ class SafetyGuard:
 
     def _report(self, i, problem, applied, commands, shifted) -> None:
         """Count a first step inside R_safe of a predicted mean, and ``unavoidable`` when
-        no candidate (solution, shifted plan, slid solution, scaled commands, stop) keeps
+        no candidate (solution, shifted plan, scaled commands, stop) keeps
         R_safe."""
         if obstacle_clearance(problem, applied) >= 0:
             return
         self.obstacle_reports += 1
-        options = [commands[0], shifted[0], self.team.slide(i, commands[0]), np.zeros(2)]
+        options = [commands[0], shifted[0], np.zeros(2)]
         options += [s * commands[0] for s in self.config.scales]
         if all(obstacle_clearance(problem, u) < 0 for u in options):
             self.unavoidable += 1

@@ -1,7 +1,6 @@
 """The hard first-step check (controllers.safety, controllers.step_paths): geometry,
 escalation, the induction."""
 
-import dataclasses
 import math
 from types import SimpleNamespace
 
@@ -186,33 +185,6 @@ def test_then_the_shifted_plan():
 def test_then_a_scaled_first_command():
     applied, name = escalation((2.72, 5.0), (1.0, 0.0), (1.0, 0.0))
     assert name == "scaled" and np.array_equal(applied, [0.75, 0.0])
-
-
-def test_a_solution_into_the_wall_slides_along_it_instead_of_stopping():
-    """0.01 m below the top of the box, north-east at 1 m/s leaves it, and so does every
-    scaled command; the slid one keeps the eastward part and all the northward part the
-    step's last vertex allows: 0.01·7/8 − 1e-6 m over Δt."""
-    guard = guard_for([(2.0, 10.0 - INSET - 0.01)], [(0.0, 0.0)])
-    prob = problem(np.array([2.0, 10.0 - INSET - 0.01]), np.array([8.0, 10.0 - INSET - 0.01]))
-    prob = dataclasses.replace(prob, upper=np.full(2, 10.0 - INSET))  # the cost's walls too
-    sol = np.vstack([[1.0, 1.0], np.tile([1.0, 0.0], (7, 1))])  # north-east, then east
-    assert guard.team.slide(0, sol[0]) == pytest.approx([1.0, (0.01 * 7 / 8 - 1e-6) / DT])
-    applied = guard.filter(0, prob, sol, sol, CostWeights(), lambda s, w: None)
-    ((*_, name),) = guard.statistics()["safety_events"]
-    assert name == "slid" and applied[0, 0] == 1.0
-    assert applied[0, 1] == pytest.approx((0.01 * 7 / 8 - 1e-6) / DT, abs=1e-6)
-    path = sampled_path(np.array([2.0, 10.0 - INSET - 0.01]), np.zeros(2), applied[0])
-    assert path[:, 1].max() <= 10.0 - INSET
-
-
-def test_a_slid_step_never_leaves_the_box_whatever_the_coast():
-    rng = np.random.default_rng(3)
-    for _ in range(200):
-        p = rng.uniform(INSET, 10.0 - INSET, 2)
-        w = rng.uniform(-1.0, 1.0, 2)
-        guard = guard_for([p], [w])
-        u = guard.team.slide(0, rng.uniform(-1.0, 1.0, 2)).astype(np.float32)
-        assert guard.team.slack(0, u)[1] >= 0.0
 
 
 def test_then_stopping():
