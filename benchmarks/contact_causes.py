@@ -35,6 +35,9 @@ def causes(directory: Path, window: float) -> dict:
         row[f"{kind}_own_files"] = []
     for path in files:
         with np.load(path) as data:
+            if "collisions" not in data.files:
+                why = "written before trajectories held 'collisions'"
+                raise SystemExit(f"error: {path} has no contact events ({why})")
             events = data["collisions"]
         pushed = after_obstacle_hit(events, window)
         for kind in ("robot", "wall"):
