@@ -28,8 +28,12 @@ same outcomes, bar the solve times. BLAS runs on one thread everywhere
     most one task per CPU in flight) is cancelled and recorded as :class:`EpisodeTimeout`.
     It runs on the cluster at ``address`` (which must answer a TCP connection within
     :data:`RAY_CONNECT_TIMEOUT_S`, else :class:`BackendUnavailable`); else on
-    the Ray this process has already initialised; else on a local Ray started for the
-    run with ``workers`` CPUs (default: all), shut down afterwards. Tasks get
+    the Ray this process has already initialised; else on a new local Ray started for
+    the run (``ray.init(address="local")``, also for ``address="local"``: never a
+    cluster that ``RAY_ADDRESS`` or ``ray start`` names) with ``workers`` CPUs
+    (default: all), shut down afterwards and watched by :mod:`riskenv.reaper`
+    (Linux), which kills its processes if this one is killed; SIGTERM keeps this
+    process's handler (not Ray's). Tasks get
     :data:`~riskenv.episodes.BLAS_THREAD_VARIABLES` = 1 and this process's code
     directories (the working directory, a script's, the tests') on ``PYTHONPATH``
     (runtime_env env_vars), so that ``module:Class`` policies import as in a spawned
@@ -45,7 +49,8 @@ import socket
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -125,7 +130,7 @@ def make_backend(
     if name == "ray":
         if video is not None:
             raise ValueError("video needs the local backend, not 'ray'")
-        if address is not None and workers is not None:
+        if address not in (None, "local") and workers is not None:
             raise ValueError(
                 f"workers={workers} sets the CPUs of a Ray started for the run; "
                 f"with address {address!r} the cluster's CPUs are used"
@@ -259,13 +264,17 @@ class RayBackend:
 
     def run(self, tasks: Iterable[EpisodeTask], finished: Finished) -> None:
         ray = require_ray()
-        started = self._connect(ray)
-        reaper = start_reaper() if started and self.address is None else None
+        local = self.address in (None, "local") and not ray.is_initialized()
+        reaper = start_reaper() if local else None  # before ray.init: it watches it too
         try:
-            _run_ray_tasks(ray, tasks, finished, self.timeout)
+            with _marked(local), _own_sigterm():
+                started = self._connect(ray)
+            try:
+                _run_ray_tasks(ray, tasks, finished, self.timeout)
+            finally:
+                if started:
+                    ray.shutdown()
         finally:
-            if started:
-                ray.shutdown()
             if reaper is not None:
                 reaper.kill()
                 reaper.wait()
@@ -275,12 +284,48 @@ class RayBackend:
         if ray.is_initialized():
             return False
         quiet = {"logging_level": logging.WARNING}
-        if self.address is not None:
+        if self.address in (None, "local"):  # a new Ray, even if RAY_ADDRESS or another is set
+            ray.init(address="local", num_cpus=self.workers, include_dashboard=False, **quiet)
+        else:
             check_reachable(self.address)
             ray.init(address=self.address, **quiet)
-        else:
-            ray.init(num_cpus=self.workers, include_dashboard=False, **quiet)
         return True
+
+
+@contextmanager
+def _marked(local: bool) -> Iterator[None]:
+    """With ``local``, :data:`riskenv.reaper.OWNER` = this PID in the environment, which
+    the processes of a local ``ray.init`` inherit, so that the watchdog finds them."""
+    from riskenv.reaper import OWNER
+
+    if not local:
+        yield
+        return
+    before = os.environ.get(OWNER)
+    os.environ[OWNER] = str(os.getpid())
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(OWNER, None)
+        else:
+            os.environ[OWNER] = before
+
+
+@contextmanager
+def _own_sigterm() -> Iterator[None]:
+    """Keep this process's SIGTERM handler across ``ray.init``, which installs Ray's
+    (drain the node for up to 30 s, then exit 1), so that SIGTERM still stops the run
+    as the caller chose (the CLI: exit 143, keeping the finished episodes)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGTERM)
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def check_reachable(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) -> None:
@@ -304,18 +349,18 @@ def check_reachable(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) -> Non
 
 
 def start_reaper() -> Any:
-    """A watchdog (:mod:`riskenv.reaper`) that kills the Ray processes this process has
-    started if it dies without shutting Ray down (SIGKILL); Linux only, else ``None``."""
+    """A watchdog (:mod:`riskenv.reaper`) that kills the Ray processes this process
+    starts if it dies without shutting Ray down (SIGKILL); Linux only, else ``None``."""
     if not sys.platform.startswith("linux"):
         return None
     import subprocess
 
-    from riskenv.reaper import descendants
+    from riskenv.reaper import OWNER
 
-    pids = [str(p) for p in descendants(os.getpid())]
+    env = {k: v for k, v in os.environ.items() if k != OWNER}
     return subprocess.Popen(
-        [sys.executable, "-m", "riskenv.reaper", str(os.getpid()), *pids],
-        stdin=subprocess.DEVNULL, start_new_session=True,
+        [sys.executable, "-m", "riskenv.reaper", str(os.getpid())],
+        stdin=subprocess.DEVNULL, start_new_session=True, env=env,
     )  # fmt: skip
 
 

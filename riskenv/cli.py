@@ -40,7 +40,13 @@ class Terminated(KeyboardInterrupt):
 
 
 def _terminate(signum: int, frame: object) -> None:
+    _TERMINATED.append(signum)
     raise Terminated
+
+
+_TERMINATED: list[int] = []
+"""The SIGTERMs received, as Ray's waits turn :class:`Terminated` into a plain
+``KeyboardInterrupt``."""
 
 
 def _timeout_arg(text: str) -> float | None:
@@ -287,15 +293,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.render == "human" and (problem := display_problem()):
         parser.error(f"--render human needs a screen, but {problem}; record the run with "
                      "--video FILE instead")  # fmt: skip
+    _TERMINATED.clear()
     previous = signal.signal(signal.SIGTERM, _terminate)
     previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)  # even if ignored
     try:
         return _run(parser, args, config, f"{parser.prog} {shlex.join(argv)}".rstrip())
     except KeyboardInterrupt as err:
         kept = f"; {args.out}/episodes.csv keeps the finished episodes (--resume)"
-        what = "terminated" if isinstance(err, Terminated) else "interrupted"
+        terminated = isinstance(err, Terminated) or bool(_TERMINATED)
+        what = "terminated" if terminated else "interrupted"
         print(f"{what}{kept if args.out else ''}", file=sys.stderr)
-        return 143 if isinstance(err, Terminated) else 130
+        return 143 if terminated else 130
     except OSError as err:
         where = f" ({err.filename})" if getattr(err, "filename", None) else ""
         kept = f"{args.out}/episodes.csv keeps the finished episodes (--resume continues)"

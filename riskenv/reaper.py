@@ -1,11 +1,18 @@
-"""A watchdog for the Ray a harness starts: ``python -m riskenv.reaper PARENT PID ...``.
+"""A watchdog for the Ray a harness starts: ``python -m riskenv.reaper PARENT``.
 
-Ray's own processes (GCS, raylet, their workers) outlive a harness killed with
-SIGKILL, which can run no cleanup. The Ray backend starts this watchdog after
-``ray.init``, with the PIDs of the processes that ``ray.init`` started. It polls the
-harness every :data:`POLL_S` seconds; when the harness is gone it kills those processes
-and everything below them, then exits. A harness that ends normally shuts Ray down and
-kills the watchdog first. Linux only (it reads ``/proc``).
+A harness killed with SIGKILL runs no cleanup. Ray ties its GCS, raylet and monitors
+to the harness (``PR_SET_PDEATHSIG``), and its task workers end when their raylet
+does, but its dashboard and runtime-env agents wait for the dead GCS and live on for
+about a minute. So the Ray backend starts this watchdog before ``ray.init``, which it
+runs with :data:`OWNER` = the harness's PID in the environment that Ray's processes
+inherit. Every :data:`POLL_S` seconds the watchdog notes the harness's descendants
+that are Ray's: those that carry the mark, and everything below them (the agents,
+which overwrite their environment, and the processes a policy starts), each with its
+start time, so that a reused PID is never mistaken for one. When the harness is gone
+it kills them, and any process still carrying the mark, until none is left (at most
+:data:`GRACE_S` seconds), then exits. It touches nothing else: not the harness's other
+children, not other runs' or users' Ray. A harness that ends normally shuts Ray down
+and kills the watchdog. Linux only (it reads ``/proc``).
 """
 
 from __future__ import annotations
@@ -14,9 +21,14 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
+OWNER = "RISKENV_RAY_OWNER"
+"""The environment variable that marks the processes a harness's ``ray.init`` starts."""
 POLL_S = 0.5
+"""How often the watchdog looks at the harness and its processes (s)."""
+GRACE_S = 10.0
+"""How long, after the harness died, the watchdog goes on killing what it finds (s)."""
 
 
 def children(pid: int) -> list[int]:
@@ -46,27 +58,95 @@ def descendants(pid: int) -> list[int]:
     return out
 
 
-def alive(pid: int) -> bool:
-    """Whether ``pid`` exists and is not a zombie."""
+def _stat(pid: int) -> list[str] | None:
+    """The fields of ``/proc/PID/stat`` after the command name (state first)."""
     try:
         with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+            return f.read().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+
+
+def alive(pid: int) -> bool:
+    """Whether ``pid`` exists and is not a zombie."""
+    fields = _stat(pid)
+    return fields is not None and fields[0] != "Z"
+
+
+def start_time(pid: int) -> int | None:
+    """When ``pid`` started (clock ticks since boot), ``None`` if it is gone or a zombie."""
+    fields = _stat(pid)
+    return int(fields[19]) if fields is not None and fields[0] != "Z" else None
+
+
+def marked(pid: int, owner: int) -> bool:
+    """Whether ``pid``'s environment holds :data:`OWNER` = ``owner``."""
+    try:
+        with open(f"/proc/{pid}/environ", "rb") as f:
+            return f"{OWNER}={owner}".encode() in f.read().split(b"\0")
     except OSError:
         return False
 
 
-def main(argv: Sequence[str]) -> int:
-    """Wait for the harness ``argv[0]`` to die, then kill the trees of ``argv[1:]``."""
-    parent, pids = int(argv[0]), [int(p) for p in argv[1:]]
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    while alive(parent):
-        time.sleep(POLL_S)
-    doomed = [p for pid in pids for p in (pid, *descendants(pid))]
-    for pid in dict.fromkeys(doomed):
+def all_pids() -> list[int]:
+    """Every process in ``/proc``."""
+    return [int(name) for name in os.listdir("/proc") if name.isdigit()]
+
+
+Known = dict[int, int]
+"""PID -> start time of the processes the watchdog found to be the run's."""
+
+
+def note(parent: int, known: Known) -> None:
+    """Add to ``known`` the descendants of ``parent`` that carry the mark or sit below
+    one that is known."""
+    below = {parent: False}  # pid -> whether it is the run's
+    for pid in descendants(parent):  # parents first
+        fields = _stat(pid)
+        if fields is None or fields[0] == "Z":
+            continue
+        started, up = int(fields[19]), int(fields[1])
+        ours = known.get(pid) == started or below.get(up, False) or marked(pid, parent)
+        below[pid] = ours
+        if ours:
+            known[pid] = started
+
+
+def doomed(parent: int, since: int, known: Known) -> list[int]:
+    """The run's processes still alive: the ``known`` ones (same start time), those that
+    carry the mark and started after the harness (``since``), and all below them."""
+    roots = [p for p, s in known.items() if start_time(p) == s]
+    me = os.getpid()
+    for pid in all_pids():
+        started = start_time(pid)
+        if pid != me and started is not None and started >= since and marked(pid, parent):
+            roots.append(pid)
+    return list(dict.fromkeys(p for root in roots for p in (root, *descendants(root))))
+
+
+def kill(pids: Iterable[int]) -> None:
+    """SIGKILL each of ``pids`` that still exists."""
+    for pid in pids:
         try:
             os.kill(pid, signal.SIGKILL)
         except OSError:
             continue
+
+
+def main(argv: Sequence[str]) -> int:
+    """Watch the harness ``argv[0]``; when it is gone, kill the run's processes."""
+    parent = int(argv[0])
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is for the harness
+    since = start_time(parent)
+    known: Known = {}
+    while since is not None and start_time(parent) == since:
+        note(parent, known)
+        time.sleep(POLL_S)
+    since = since if since is not None else 0
+    deadline = time.monotonic() + GRACE_S
+    while time.monotonic() < deadline and (left := doomed(parent, since, known)):
+        kill(left)
+        time.sleep(0.05)
     return 0
 
 
