@@ -333,7 +333,11 @@ class FakeRay(types.SimpleNamespace):
 @pytest.mark.parametrize(
     ("initialised", "backend", "init"),
     [
-        (False, RayBackend(workers=2), {"num_cpus": 2, "include_dashboard": False}),
+        (
+            False,
+            RayBackend(workers=2),
+            {"address": "local", "num_cpus": 2, "include_dashboard": False},
+        ),
         (False, RayBackend(address="ray://head:10001"), {"address": "ray://head:10001"}),
         (True, RayBackend(workers=2), None),  # the caller's Ray: used, and left running
     ],
