@@ -10,7 +10,7 @@ scenario's seed, 7 for the paper presets), or the grid of a sweep file
 DIR/episodes.csv (its trajectory .npz beside it) as it finishes, then writes
 summary.csv and results.json (:mod:`riskenv.results`); ``--resume`` skips the episodes
 done there (and refuses a scenario defined otherwise than in DIR/scenarios.json,
-:func:`riskenv.report.record_scenarios`); ``--plot`` adds the figures
+:func:`riskenv.definitions.record_scenarios`); ``--plot`` adds the figures
 (:mod:`riskenv.plots`, :mod:`riskenv.report`).
 ``--workers N`` and ``--backend ray`` (:mod:`riskenv.backends`) give the same results,
 episode by episode, as one process (bar the solve times). The same from Python::

@@ -34,7 +34,7 @@ file):
     (empty unless the episode raised or its worker died). Undefined numbers are empty
     cells. A file written before a column existed (its layout, ``since``) still reads
     and resumes: the column is empty in its old rows. The harness appends
-    each episode as it finishes (:class:`riskenv.report.EpisodeLog`, one whole line
+    each episode as it finishes (:class:`riskenv.dataset.EpisodeLog`, one whole line
     each), so the file
     of an interrupted run holds the episodes that finished; when the run ends, the file
     is rewritten in grid order, one row per (policy, α, scenario, seed), the last.

@@ -24,181 +24,55 @@ other options is another row. Row names of policies, and of scenarios, must diff
 
 A malformed file raises :class:`SweepError` naming the file, the line and the key at
 fault: ``sweep.toml:4: key 'policy[0].options.horizn': policy 'mpc' does not take …``.
+The grid itself is :mod:`riskenv.grid`, the key finder :mod:`riskenv.toml_keys`; both
+are re-exported here.
 """
 
 from __future__ import annotations
 
-import json
 import re
 import tomllib
-from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field, fields, replace
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from riskenv import registry, scenarios
-from riskenv.episodes import EpisodeTask, check_alpha, check_count
+from riskenv.episodes import check_alpha, check_count
+from riskenv.grid import (
+    DEFAULT_ALPHAS,
+    SEEDS_LISTED,
+    PolicyEntry,
+    Sweep,
+    scenario_fields,
+    seed_list,
+)
 from riskenv.scenario import Scenario, unknown_fields
+from riskenv.toml_keys import KeyPath, dotted, key_line, syntax_message
+
+__all__ = [  # the grid and the key finder, re-exported with the reader
+    "DEFAULT_ALPHAS",
+    "SEEDS_LISTED",
+    "KeyPath",
+    "PolicyEntry",
+    "Sweep",
+    "SweepError",
+    "dotted",
+    "key_line",
+    "load",
+    "parse",
+    "scenario_fields",
+    "seed_list",
+    "syntax_message",
+]
 
 TOP_KEYS = ("alphas", "seeds", "policy", "scenario")
 POLICY_KEYS = ("name", "options", "label")
 SCENARIO_KEYS = ("name", "overrides", "label")
 SEED_KEYS = ("start", "count")
-DEFAULT_ALPHAS = (0.95,)
-
-KeyPath = tuple[str | int, ...]
 
 
 class SweepError(ValueError):
     """A malformed sweep file; the message names the file, the line and the key."""
-
-
-def _format_value(value: Any) -> str:
-    if isinstance(value, str):
-        return json.dumps(value)
-    return json.dumps(value) if isinstance(value, bool | list | dict) else repr(value)
-
-
-@dataclass(frozen=True)
-class PolicyEntry:
-    """One policy of a grid: ``name`` (registered or ``module:Class``), keyword
-    ``options`` for :func:`riskenv.registry.make` (a mapping or (key, value) pairs), and
-    ``label``, its row name (default ``name``, or ``name[key=value,…]`` with options)."""
-
-    name: str
-    options: tuple[tuple[str, Any], ...] = ()
-    label: str = ""
-
-    def __post_init__(self) -> None:
-        options = self.options
-        pairs = tuple(options.items()) if isinstance(options, Mapping) else tuple(options)
-        object.__setattr__(self, "options", pairs)
-        if not self.label:
-            shown = ",".join(f"{k}={_format_value(v)}" for k, v in pairs)
-            object.__setattr__(self, "label", f"{self.name}[{shown}]" if pairs else self.name)
-
-
-@dataclass(frozen=True)
-class Sweep:
-    """A grid of episodes: every policy × α (for a policy that takes α) × scenario × seed.
-
-    scenarios: the scenarios, overrides applied, each named by its row name.
-    source: the sweep file it was read from, if any.
-    """
-
-    policies: tuple[PolicyEntry, ...]
-    scenarios: tuple[Scenario, ...]
-    seeds: Sequence[int]
-    alphas: tuple[float, ...] = DEFAULT_ALPHAS
-    source: str | None = field(default=None, compare=False)
-
-    def __post_init__(self) -> None:
-        for name in ("policies", "alphas", "scenarios", "seeds"):
-            value = getattr(self, name)
-            value = value if isinstance(value, range) else tuple(value)  # a range stays lazy
-            if not value:
-                raise ValueError(f"a sweep needs at least one of its {name}")
-            object.__setattr__(self, name, value)
-        object.__setattr__(self, "alphas", tuple(dict.fromkeys(map(check_alpha, self.alphas))))
-        for what, names in (
-            ("policy", [p.label for p in self.policies]),
-            ("scenario", [s.name for s in self.scenarios]),
-        ):
-            twice = sorted({n for n in names if names.count(n) > 1})
-            if twice:
-                raise ValueError(f"{what} row names must differ; {twice} given more than once")
-
-    def rows(self) -> list[tuple[PolicyEntry, float | None]]:
-        """(policy, α) of each row of one scenario; α ``None`` for a policy without α."""
-        out: list[tuple[PolicyEntry, float | None]] = []
-        for entry in self.policies:
-            takes_alpha = registry.accepts(entry.name, "alpha")
-            out.extend((entry, a) for a in (self.alphas if takes_alpha else (None,)))
-        return out
-
-    def tasks(self, render_mode: str | None = None) -> list[EpisodeTask]:
-        """One task per (scenario, row, seed), in that order."""
-        return list(self.iter_tasks(render_mode))
-
-    def iter_tasks(self, render_mode: str | None = None) -> Iterator[EpisodeTask]:
-        """The tasks of :meth:`tasks`, one at a time: a huge grid is never listed."""
-        rows = self.rows()
-        for sc in self.scenarios:
-            for entry, alpha in rows:
-                for seed in self.seeds:
-                    yield EpisodeTask(
-                        entry.name, alpha, sc, seed, render_mode, entry.options, entry.label
-                    )
-
-    def size(self) -> int:
-        """The number of episodes of the grid."""
-        return len(self.scenarios) * len(self.rows()) * len(self.seeds)
-
-    def placer(self) -> Callable[[tuple[str, float | None, str, int]], int | None]:
-        """A function giving an episode key's place in :meth:`tasks` (``None``: not in the
-        grid), without listing the grid."""
-        scenario_at = {sc.name: i for i, sc in enumerate(self.scenarios)}
-        row_at = {(entry.label, alpha): i for i, (entry, alpha) in enumerate(self.rows())}
-        seeds = self.seeds
-        seed_at = None if isinstance(seeds, range) else {s: i for i, s in enumerate(seeds)}
-        per_scenario = len(row_at) * len(seeds)
-
-        def place(key: tuple[str, float | None, str, int]) -> int | None:
-            policy, alpha, scenario, seed = key
-            s, r = scenario_at.get(scenario), row_at.get((policy, alpha))
-            k = (
-                (seeds.index(seed) if seed in seeds else None)
-                if seed_at is None
-                else seed_at.get(seed)
-            )
-            if s is None or r is None or k is None:
-                return None
-            return s * per_scenario + r * len(seeds) + k
-
-        return place
-
-    def with_overrides(self, overrides: Mapping[str, Any]) -> Sweep:
-        """The same grid with ``overrides`` replaced in every scenario."""
-        if not overrides:
-            return self
-        named = tuple(scenarios.overridden(s, overrides) for s in self.scenarios)
-        return replace(self, scenarios=named)
-
-    def describe(self) -> dict[str, Any]:
-        """The grid as plain data, for results.json's ``meta``."""
-        known = registry.known()
-        return {
-            "policies": {p.label: known.get(p.name, p.name) for p in self.policies},
-            "options": {p.label: dict(p.options) for p in self.policies if p.options},
-            "alphas": list(self.alphas),
-            "scenario": self.scenarios[0].name,
-            "scenario_fields": scenario_fields(self.scenarios[0]),
-            "scenarios": {s.name: scenario_fields(s) for s in self.scenarios},
-            "seeds": seed_list(self.seeds),
-            "episodes": len(self.seeds),
-            "sweep_file": self.source,
-        }
-
-
-SEEDS_LISTED = 10_000
-"""Up to this many seeds, results.json lists them; more are ``{"start", "count"}``."""
-
-
-def seed_list(seeds: Sequence[int]) -> list[int] | dict[str, int]:
-    """``seeds`` as a list, or ``{"start": S, "count": K}`` for a long range."""
-    if isinstance(seeds, range) and len(seeds) > SEEDS_LISTED and seeds.step == 1:
-        return {"start": seeds.start, "count": len(seeds)}
-    return list(seeds)
-
-
-def scenario_fields(sc: Scenario) -> dict[str, Any]:
-    """The fields of ``sc``: numbers, strings and tuples as they are, others as repr."""
-    plain = (int, float, str, tuple)
-    values = {f.name: getattr(sc, f.name) for f in fields(sc)}
-    return {k: v if isinstance(v, plain) else repr(v) for k, v in values.items()}
-
-
-# --------------------------------------------------------------------------- reading
 
 
 def load(path: str | Path) -> Sweep:
@@ -217,66 +91,6 @@ def parse(text: str, source: str = "<sweep>") -> Sweep:
     except tomllib.TOMLDecodeError as err:
         raise SweepError(syntax_message(text, source, err)) from None
     return _Reader(text, source).sweep(data)
-
-
-def syntax_message(text: str, source: str, err: tomllib.TOMLDecodeError) -> str:
-    """``FILE:LINE:COL: key 'k': invalid TOML: <what> in '<the line>'``."""
-    message = str(err)
-    lines = text.splitlines()
-    at = re.search(r"\s*\(at line (\d+), column (\d+)\)$", message)
-    if at:
-        line, where = int(at.group(1)), f"{at.group(1)}:{at.group(2)}"
-    else:  # "(at end of document)": the last line that says anything
-        line = max((i + 1 for i, s in enumerate(lines) if s.strip()), default=1)
-        where = str(line)
-    what = re.sub(r"\s*\(at [^)]*\)$", "", message)
-    content = lines[line - 1].strip() if 0 < line <= len(lines) else ""
-    key = re.match(r"\s*([A-Za-z0-9_.\-]+)\s*=", content)
-    named = f"key '{key.group(1)}': " if key else ""
-    return f"{source}:{where}: {named}invalid TOML: {what} in {content!r}"
-
-
-def dotted(path: KeyPath) -> str:
-    """``("policy", 0, "options", "h")`` as ``policy[0].options.h``."""
-    out = ""
-    for seg in path:
-        out += f"[{seg}]" if isinstance(seg, int) else (f".{seg}" if out else seg)
-    return out
-
-
-_HEADER = re.compile(r"^\s*(\[\[?)\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
-
-
-def key_line(text: str, path: KeyPath) -> int | None:
-    """The 1-based line where the key at ``path`` is written (found by scanning the
-    text), else that of the nearest enclosing key or table header, else ``None``."""
-    if not path:
-        return None
-    lines = text.splitlines()
-    headers = [(i, m.group(2).replace('"', "").replace(" ", ""), m.group(1) == "[[")
-               for i, s in enumerate(lines) if (m := _HEADER.match(s))]  # fmt: skip
-    lo, hi, found, keys = 0, (headers[0][0] if headers else len(lines)), None, list(path)
-    arrays = [i for i, name, many in headers if many and name == keys[0]]
-    if arrays and len(keys) > 1 and isinstance(keys[1], int):  # a table of [[key]]
-        if keys[1] >= len(arrays):
-            return None
-        lo = arrays[keys[1]] + 1
-        found, hi, keys = lo, next((i for i in arrays if i >= lo), len(lines)), keys[2:]
-    for key in (k for k in keys if isinstance(k, str)):
-        written = re.compile(
-            rf"^\s*[\"']?{re.escape(key)}[\"']?\s*[=.]|[{{,]\s*{re.escape(key)}\s*="
-        )
-        hit = next((i for i in range(lo, hi) if written.search(lines[i])), None)
-        if hit is not None:  # keys inside its inline table follow on this line or the next
-            found, lo = hit + 1, hit
-            continue
-        table = next((i for i, name, _ in headers if i >= lo - 1 and name.split(".")[-1] == key
-                      and (found is None or i < hi)), None)  # fmt: skip
-        if table is None:
-            break
-        found, lo = table + 1, table + 1
-        hi = next((i for i, *_ in headers if i > table), len(lines))
-    return found
 
 
 class _Reader:
