@@ -50,7 +50,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -65,8 +65,10 @@ from riskenv.episodes import (
     run_episode,
 )
 from riskenv.pool import EpisodeTimeout, Pool, WorkerDied, code_paths, timeout_error
+from riskenv.reaper import marking
+from riskenv.reaper import start as start_reaper
 
-__all__ = ["EpisodeTimeout", "WorkerDied", "code_paths"]  # re-exported, with the backends
+__all__ = ["EpisodeTimeout", "WorkerDied", "code_paths", "start_reaper"]  # re-exported
 
 BACKENDS: tuple[str, ...] = ("local", "ray")
 RAY_HINT = "pip install 'riskenv[ray]'"
@@ -267,7 +269,7 @@ class RayBackend:
         local = self.address in (None, "local") and not ray.is_initialized()
         reaper = start_reaper() if local else None  # before ray.init: it watches it too
         try:
-            with _marked(local), _own_sigterm():
+            with marking() if local else nullcontext(), _own_sigterm():
                 started = self._connect(ray)
             try:
                 _run_ray_tasks(ray, tasks, finished, self.timeout)
@@ -290,26 +292,6 @@ class RayBackend:
             check_reachable(self.address)
             ray.init(address=self.address, **quiet)
         return True
-
-
-@contextmanager
-def _marked(local: bool) -> Iterator[None]:
-    """With ``local``, :data:`riskenv.reaper.OWNER` = this PID in the environment, which
-    the processes of a local ``ray.init`` inherit, so that the watchdog finds them."""
-    from riskenv.reaper import OWNER
-
-    if not local:
-        yield
-        return
-    before = os.environ.get(OWNER)
-    os.environ[OWNER] = str(os.getpid())
-    try:
-        yield
-    finally:
-        if before is None:
-            os.environ.pop(OWNER, None)
-        else:
-            os.environ[OWNER] = before
 
 
 @contextmanager
@@ -346,22 +328,6 @@ def check_reachable(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) -> Non
         raise BackendUnavailable(
             f"cannot reach the Ray cluster at {address!r} within {timeout:g} s: {err}"
         ) from None
-
-
-def start_reaper() -> Any:
-    """A watchdog (:mod:`riskenv.reaper`) that kills the Ray processes this process
-    starts if it dies without shutting Ray down (SIGKILL); Linux only, else ``None``."""
-    if not sys.platform.startswith("linux"):
-        return None
-    import subprocess
-
-    from riskenv.reaper import OWNER
-
-    env = {k: v for k, v in os.environ.items() if k != OWNER}
-    return subprocess.Popen(
-        [sys.executable, "-m", "riskenv.reaper", str(os.getpid())],
-        stdin=subprocess.DEVNULL, start_new_session=True, env=env,
-    )  # fmt: skip
 
 
 def ray_episode(task: EpisodeTask) -> EpisodeOutcome:

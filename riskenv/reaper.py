@@ -1,4 +1,5 @@
-"""A watchdog for the Ray a harness starts: ``python -m riskenv.reaper PARENT``.
+"""A watchdog for the Ray a harness starts (:func:`start`, :func:`marking`), run as
+``python -m riskenv.reaper PARENT``.
 
 A harness killed with SIGKILL runs no cleanup. Ray ties its GCS, raylet and monitors
 to the harness (``PR_SET_PDEATHSIG``), and its task workers end when their raylet
@@ -19,9 +20,11 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 
 OWNER = "RISKENV_RAY_OWNER"
 """The environment variable that marks the processes a harness's ``ray.init`` starts."""
@@ -131,6 +134,39 @@ def kill(pids: Iterable[int]) -> None:
             os.kill(pid, signal.SIGKILL)
         except OSError:
             continue
+
+
+# ------------------------------------------------------------------- in the harness
+
+
+def start() -> subprocess.Popen[bytes] | None:
+    """This watchdog, watching this process (to start before ``ray.init``, to kill once
+    Ray is shut down); Linux only, else ``None``."""
+    if not sys.platform.startswith("linux"):
+        return None
+    env = {k: v for k, v in os.environ.items() if k != OWNER}
+    return subprocess.Popen(
+        [sys.executable, "-m", "riskenv.reaper", str(os.getpid())],
+        stdin=subprocess.DEVNULL, start_new_session=True, env=env,
+    )  # fmt: skip
+
+
+@contextmanager
+def marking() -> Iterator[None]:
+    """:data:`OWNER` = this PID in the environment for the block (``ray.init``), which
+    the processes started in it inherit; the variable as it was afterwards."""
+    before = os.environ.get(OWNER)
+    os.environ[OWNER] = str(os.getpid())
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(OWNER, None)
+        else:
+            os.environ[OWNER] = before
+
+
+# ------------------------------------------------------------------- the watchdog
 
 
 def main(argv: Sequence[str]) -> int:
