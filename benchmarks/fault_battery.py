@@ -4,8 +4,9 @@
 
 Each case is a bad input (or a valid edge case) of one class: CLI flags, sweep files,
 ``run()`` arguments, Scenario fields, actions, ORCA maths, corrupt files in a results
-directory, and process faults (a held lock, a hang, signals, an unreachable Ray). A
-case passes when the outcome is the expected one:
+directory, and process faults (a held lock, a hang, signals, also on Ray, where no
+process of the run may outlive it, an unreachable Ray). A case passes when the outcome
+is the expected one:
 
 * ``error``: a clear error: the CLI exits 2 (or 1 for a fault during the run) with a
   message on stderr, or the API raises ``ValueError``/``TypeError`` (``PlacementError``
@@ -26,6 +27,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
+import importlib.util
 import io
 import json
 import math
@@ -820,6 +822,68 @@ def _stdin_case(tmp: Path) -> Outcome:
     return Outcome(ok, f"exit {done.returncode} {done.stdout.strip()[-80:]}")
 
 
+RAY_SWEEP = """seeds = [0]
+[[policy]]
+name = "fault_policies:Hangs"
+options = {{log = "{log}"}}
+[[scenario]]
+name = "paper-3r2o"
+overrides = {{max_steps = 3}}
+"""
+
+
+def _ray_signal_case(sig: int, code: int) -> Callable[[Path], Outcome]:
+    """The harness on a local Ray while its episode hangs, then ``sig``: exit ``code``
+    within 10 s (SIGKILL: -9), and none of the run's processes left 15 s later."""
+
+    def action(tmp: Path) -> Outcome:
+        if importlib.util.find_spec("ray") is None:
+            return Outcome(False, "ray is not installed")
+        from riskenv.reaper import descendants, start_time
+
+        log, sweep = tmp / "pids", tmp / "hang.toml"
+        sweep.write_text(RAY_SWEEP.format(log=log))
+        p = _harness("--backend", "ray", "--workers", "1", "--sweep", str(sweep), "--out",
+                     str(tmp / "o"), "--episode-timeout", "0", "--quiet")  # fmt: skip
+        seen: dict[int, int | None] = {}
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not (log.exists() and log.read_text()):
+            seen.update({q: start_time(q) for q in descendants(p.pid)})
+            time.sleep(0.1)
+        seen.update({q: start_time(q) for q in descendants(p.pid)})
+        if not log.exists():
+            p.kill()
+            return Outcome(False, f"the episode never started: {p.communicate()[1][-200:]}")
+        sent = time.monotonic()
+        p.send_signal(sig)
+        try:
+            _, err = p.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            return Outcome(False, "hung after the signal")
+        took = time.monotonic() - sent
+        left = list(seen)
+        while time.monotonic() < sent + 15 and left:
+            left = [q for q, s in seen.items() if s is not None and start_time(q) == s]
+            time.sleep(0.2)
+        ok = p.returncode == code and "Traceback" not in err and not left and len(seen) >= 5
+        ok = ok and (sig == signal.SIGKILL or took < 10)
+        return Outcome(ok, f"exit {p.returncode} after {took:.1f} s; {len(seen)} processes, "
+                           f"{len(left)} left")  # fmt: skip
+
+    return action
+
+
+def _ray_address_case(tmp: Path) -> Outcome:
+    """RAY_ADDRESS naming no cluster: the harness still runs on a Ray of its own."""
+    if importlib.util.find_spec("ray") is None:
+        return Outcome(False, "ray is not installed")
+    p = subprocess.run([sys.executable, "-m", "riskenv.evaluate", "--backend", "ray", "--workers",
+                        "1", "--policy", "random", *SHORT], cwd=ROOT, capture_output=True, text=True,
+                       env={**ENV, "RAY_ADDRESS": "127.0.0.1:9"}, timeout=120, check=False)  # fmt: skip
+    return Outcome(p.returncode == 0 and "Traceback" not in p.stderr, f"exit {p.returncode}")
+
+
 def process_cases() -> list[Case]:
     return [
         Case("process", "SIGINT hang 1 worker", _signal_case(signal.SIGINT, "1", 130), "ok"),
@@ -831,6 +895,10 @@ def process_cases() -> list[Case]:
         Case("process", "timeout sleep 1 worker", _timeout_case("Hangs", "1"), "ok"),
         Case("process", "second writer", _lock_case),
         Case("process", "workers=2 from stdin", _stdin_case, "ok"),
+        Case("process", "SIGKILL hang on Ray", _ray_signal_case(signal.SIGKILL, -9), "ok"),
+        Case("process", "SIGTERM hang on Ray", _ray_signal_case(signal.SIGTERM, 143), "ok"),
+        Case("process", "SIGINT hang on Ray", _ray_signal_case(signal.SIGINT, 130), "ok"),
+        Case("process", "RAY_ADDRESS of no cluster", _ray_address_case, "ok"),
     ]
 
 
