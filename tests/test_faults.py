@@ -1,6 +1,7 @@
 """Faults for real, in subprocesses: concurrent writers, hanging policies and time-outs,
-SIGINT and SIGTERM during a hang, a full filesystem, resumes made otherwise, an
-unwritable training directory, an unplaceable seed, and the harness from stdin."""
+SIGINT and SIGTERM during a hang, a harness on Ray killed or terminated (none of its
+processes may outlive it), a full filesystem, resumes made otherwise, an unwritable
+training directory, an unplaceable seed, and the harness from stdin."""
 
 import csv
 import os
