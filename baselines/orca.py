@@ -1,4 +1,4 @@
-"""ORCA for n agents: RVO2's neighbour set and one step, and the ORCA maths in one place.
+"""ORCA for n agents: RVO2's neighbour set and one step, and the one import of ORCA's maths.
 
 Written from van den Berg, Guy, Lin and Manocha, "Reciprocal n-body collision
 avoidance" (ISRR 2011), the algorithm of the RVO2 library (no RVO2 code is used).
@@ -6,8 +6,8 @@ avoidance" (ISRR 2011), the algorithm of the RVO2 library (no RVO2 code is used)
 - :func:`neighbors`: each agent's closest neighbours, by a k-d tree;
 - :func:`orca_velocities`: RVO2's step for n agents without obstacles, from the
   half-planes of :mod:`baselines.half_planes` and the linear programs of
-  :mod:`baselines.linear_programs`, both re-exported here (``from baselines.orca
-  import linear_program, orca_half_plane, ...``) as the one import of ORCA's maths;
+  :mod:`baselines.linear_programs`; both modules' public names are re-exported here
+  (``from baselines.orca import linear_program, orca_half_plane, ...``);
 - :func:`check_points`, :func:`check_scalar`: the input checks of
   :func:`orca_velocities`.
 """

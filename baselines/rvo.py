@@ -6,14 +6,14 @@ Every control cycle each live robot
    obstacles are never read from ground truth, SPEC.md);
 2. takes its preferred velocity toward the goal at v_max, slowing linearly inside the
    last ``slowdown_distance`` metres, plus a small random perturbation (below);
-3. builds its half-planes (:mod:`baselines.orca`): a hard one per nearby wall, a
+3. builds its half-planes (:mod:`baselines.half_planes`): a hard one per nearby wall, a
    velocity obstacle with full responsibility per obstacle of its belief (mean
    position and mean velocity; with ``alpha``, the radius grows by κ(α)·σ_max of the
    belief's position covariance), and a reciprocal ORCA half-plane per neighbouring
    robot (responsibility ½; a parked robot is a still disc and gets full
    responsibility, since it does not reciprocate);
 4. solves the 2D linear program closest to the preferred velocity, with the 3D
-   fallback when the half-planes are infeasible.
+   fallback when the half-planes are infeasible (:mod:`baselines.linear_programs`).
 
 Robots observe each other exactly (SPEC.md), so every robot's view of the team is the
 same numbers: the policy reads the team's positions and velocities from one
@@ -44,14 +44,14 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from baselines.orca import (
-    linear_program,
-    neighbors,
+from baselines.half_planes import (
     obstacle_half_planes,
     obstacle_radii,
     orca_half_plane,
     wall_half_planes,
 )
+from baselines.linear_programs import linear_program
+from baselines.orca import neighbors
 from controllers.belief import BeliefConfig, ObstacleBelief, belief_config
 from controllers.risk import kappa
 from riskenv import Circle
