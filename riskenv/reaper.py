@@ -12,8 +12,11 @@ which overwrite their environment, and the processes a policy starts), each with
 start time, so that a reused PID is never mistaken for one. When the harness is gone
 it kills them, and any process still carrying the mark, until none is left (at most
 :data:`GRACE_S` seconds), then exits. It touches nothing else: not the harness's other
-children, not other runs' or users' Ray. A harness that ends normally shuts Ray down
-and kills the watchdog. Linux only (it reads ``/proc``).
+children, not other runs' or users' Ray. Its limits: an agent that Ray starts less than
+:data:`POLL_S` before the SIGKILL, and so was never noted, lives on for Ray's minute;
+a subprocess that another thread of the harness's process starts during ``ray.init``
+carries the mark too (:func:`marking`). A harness that ends normally shuts Ray down and
+kills the watchdog. Linux only (it reads ``/proc``).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -68,12 +72,6 @@ def _stat(pid: int) -> list[str] | None:
             return f.read().rsplit(")", 1)[1].split()
     except (OSError, IndexError):
         return None
-
-
-def alive(pid: int) -> bool:
-    """Whether ``pid`` exists and is not a zombie."""
-    fields = _stat(pid)
-    return fields is not None and fields[0] != "Z"
 
 
 def start_time(pid: int) -> int | None:
@@ -147,23 +145,30 @@ def start() -> subprocess.Popen[bytes] | None:
     env = {k: v for k, v in os.environ.items() if k != OWNER}
     return subprocess.Popen(
         [sys.executable, "-m", "riskenv.reaper", str(os.getpid())],
-        stdin=subprocess.DEVNULL, start_new_session=True, env=env,
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True, env=env,
     )  # fmt: skip
+
+
+_MARKING = threading.Lock()
 
 
 @contextmanager
 def marking() -> Iterator[None]:
     """:data:`OWNER` = this PID in the environment for the block (``ray.init``), which
-    the processes started in it inherit; the variable as it was afterwards."""
-    before = os.environ.get(OWNER)
-    os.environ[OWNER] = str(os.getpid())
-    try:
-        yield
-    finally:
-        if before is None:
-            os.environ.pop(OWNER, None)
-        else:
-            os.environ[OWNER] = before
+    the processes started in it inherit; the variable as it was afterwards. One block
+    at a time per process (a lock): a subprocess that *another* thread of the caller
+    starts during the block inherits the mark too, which the harness never does."""
+    with _MARKING:
+        before = os.environ.get(OWNER)
+        os.environ[OWNER] = str(os.getpid())
+        try:
+            yield
+        finally:
+            if before is None:
+                os.environ.pop(OWNER, None)
+            else:
+                os.environ[OWNER] = before
 
 
 # ------------------------------------------------------------------- the watchdog
@@ -171,6 +176,9 @@ def marking() -> Iterator[None]:
 
 def main(argv: Sequence[str]) -> int:
     """Watch the harness ``argv[0]``; when it is gone, kill the run's processes."""
+    if len(argv) != 1 or not argv[0].isdigit():
+        print(f"usage: python -m riskenv.reaper PARENT_PID, got {list(argv)!r}", file=sys.stderr)
+        return 2
     parent = int(argv[0])
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is for the harness
     since = start_time(parent)

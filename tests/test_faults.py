@@ -332,6 +332,15 @@ def processes():
     return found
 
 
+def environ(pid):
+    """The NUL-separated entries of ``pid``'s environment (empty if unreadable)."""
+    try:
+        with open(f"/proc/{pid}/environ", "rb") as f:
+            return f.read().split(b"\0")
+    except OSError:
+        return []
+
+
 def below(root):
     """{pid: start time} of the live processes below ``root``."""
     table, found, frontier = processes(), {}, [root]
@@ -404,13 +413,20 @@ def test_a_killed_or_terminated_harness_on_ray_leaves_none_of_its_processes(tmp_
 
 
 SLEEPER = "import time; time.sleep(600)"
+# A harness stand-in with: a marked child that dies with it (PR_SET_PDEATHSIG) and has
+# an unmarked child, which is then reparented and known to the watchdog only from its
+# watching; an unmarked child; and a child marked by another harness (PID 1).
 FAMILY = f"""import os, subprocess, sys, time
-mark = {{**os.environ, "RISKENV_RAY_OWNER": str(os.getpid())}}
+clean = {{k: v for k, v in os.environ.items() if k != "RISKENV_RAY_OWNER"}}
+mark = {{**clean, "RISKENV_RAY_OWNER": str(os.getpid())}}
 child = [sys.executable, "-c", {SLEEPER!r}]
-marked = subprocess.Popen([sys.executable, "-c", "import subprocess, sys; "
-                           "subprocess.Popen(sys.argv[1:]).wait()", *child], env=mark)
-foreign = subprocess.Popen(child)
-print(marked.pid, foreign.pid, flush=True)
+middle = ("import ctypes, os, subprocess, sys; ctypes.CDLL(None).prctl(1, 9); "
+          "env = {{k: v for k, v in os.environ.items() if k != 'RISKENV_RAY_OWNER'}}; "
+          "subprocess.Popen(sys.argv[1:], env=env).wait()")
+marked = subprocess.Popen([sys.executable, "-c", middle, *child], env=mark)
+foreign = subprocess.Popen(child, env=clean)
+other = subprocess.Popen(child, env={{**clean, "RISKENV_RAY_OWNER": "1"}})
+print(marked.pid, foreign.pid, other.pid, flush=True)
 time.sleep(600)
 """
 
@@ -418,11 +434,12 @@ time.sleep(600)
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc (Linux)")
 def test_the_watchdog_kills_only_what_carries_the_mark_and_what_runs_below_it():
     parent = subprocess.Popen([sys.executable, "-c", FAMILY], stdout=subprocess.PIPE, text=True)
-    marked, foreign = map(int, parent.stdout.readline().split())
-    reaper = None
+    marked, foreign, other = map(int, parent.stdout.readline().split())
+    reaper, grandchild = None, None
     try:
         assert wait_for(lambda: len(below(marked)) == 1)
         (grandchild,) = below(marked)  # unmarked, below a marked one
+        assert f"RISKENV_RAY_OWNER={parent.pid}".encode() not in environ(grandchild)
         mine = {p: processes()[p][1] for p in (marked, grandchild)}
         reaper = subprocess.Popen([*HARNESS[:1], "-m", "riskenv.reaper", str(parent.pid)],
                                   cwd=ROOT, env=ENV, start_new_session=True)  # fmt: skip
@@ -431,9 +448,9 @@ def test_the_watchdog_kills_only_what_carries_the_mark_and_what_runs_below_it():
         parent.wait()
         assert reaper.wait(timeout=30) == 0
         assert not survivors(mine)
-        assert alive(foreign)  # not the run's: left alone
+        assert alive(foreign) and alive(other)  # not the run's: left alone
     finally:
-        for pid in (foreign, *below(parent.pid)):
+        for pid in (p for p in (foreign, other, grandchild, *below(parent.pid)) if p):
             try:
                 os.kill(pid, signal.SIGKILL)
             except OSError:
