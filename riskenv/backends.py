@@ -287,6 +287,10 @@ class RayBackend:
             return False
         quiet = {"logging_level": logging.WARNING}
         if self.address in (None, "local"):  # a new Ray, even if RAY_ADDRESS or another is set
+            if os.environ.get("RAY_ADDRESS"):
+                named = os.environ["RAY_ADDRESS"]
+                print(f"RAY_ADDRESS={named} is not used: without --address the run starts "
+                      "a local Ray of its own", file=sys.stderr)  # fmt: skip
             ray.init(address="local", num_cpus=self.workers, include_dashboard=False, **quiet)
         else:
             check_reachable(self.address)

@@ -180,7 +180,9 @@ def build_parser() -> argparse.ArgumentParser:
             help="processes (local; default 1) or CPUs of a Ray started for the run "
             "(default all)")),
         ("--backend", dict(choices=BACKENDS, default="local", help="processes or Ray tasks")),
-        ("--address", dict(metavar="ADDR", help="with --backend ray: an existing Ray cluster")),
+        ("--address", dict(metavar="ADDR", help="with --backend ray: an existing Ray cluster, "
+                           "host:port or ray://host:port; none or 'local': a new local Ray "
+                           "for the run (RAY_ADDRESS is ignored, with a notice)")),
         ("--out", dict(metavar="DIR", help="append each episode to DIR/episodes.csv (and "
             "DIR/trajectories/*.npz) as it finishes; then summary.csv and results.json")),
         ("--resume", dict(action="store_true", help="skip the episodes DIR/episodes.csv holds")),

@@ -315,6 +315,7 @@ def test_without_address_ray_runs_on_a_new_local_ray_whatever_ray_address_names(
     code, _, err = finish(harness("--backend", "ray", "--workers", "1", "--policy", "random",
                                     "--out", str(tmp_path / "out"), *SHORT, env=env))  # fmt: skip
     assert code == 0 and "Traceback" not in err, err
+    assert "RAY_ADDRESS=127.0.0.1:9 is not used: without --address the run starts" in err
     assert [r["policy"] for r in rows(tmp_path / "out")] == ["random"]
 
 
