@@ -12,6 +12,7 @@ Prints one row per directory and writes ``benchmarks/results/contact_causes.json
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -27,8 +28,6 @@ def causes(directory: Path, window: float) -> dict:
     """Counts of one results directory: episodes, and per kind (robot, wall) all
     contacts and those after an obstacle hit, with the seeds of the latter."""
     files = sorted((directory / "trajectories").glob("*.npz"))
-    if not files:
-        raise SystemExit(f"error: {directory} has no trajectories/*.npz (run with --out)")
     row = {"dir": str(directory), "episodes": len(files), "window_s": window}
     for kind in ("robot", "wall"):
         row[kind] = row[f"{kind}_after_obstacle_hit"] = 0
@@ -54,8 +53,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("dirs", nargs="+", type=Path, metavar="DIR")
     p.add_argument("--window", type=float, default=1.0, help="seconds after a hit; default 1")
     args = p.parse_args(argv)
-    if not args.window >= 0:
-        p.error(f"--window must be >= 0, got {args.window}")
+    if not (math.isfinite(args.window) and args.window >= 0):
+        p.error(f"--window must be a finite number of seconds >= 0, got {args.window}")
+    for d in args.dirs:
+        if not sorted((d / "trajectories").glob("*.npz")):
+            p.error(f"{d} has no trajectories/*.npz (a harness run with --out DIR)")
     rows = [causes(d, args.window) for d in args.dirs]
     print("| directory | episodes | robot–robot | of them after an obstacle hit "
           "| robot–wall | of them after an obstacle hit |")  # fmt: skip

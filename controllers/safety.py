@@ -39,10 +39,10 @@ from numba import njit
 from controllers.cost import CostWeights, PlanningProblem, cost
 from controllers.solver import solve
 from controllers.step_paths import (
-    _slack,
-    _step_path,
-    _stop_paths,
     coast_velocity,
+    one_step_path,
+    path_slack,
+    stop_paths,
 )
 from riskenv.checks import is_number
 
@@ -114,7 +114,7 @@ class TeamCheck:
         self._dt, self._substeps = float(dt), int(substeps)
         self._p0 = positions
         self._coast = np.asarray(coasts, dtype=float) * (self._dt / self._substeps)
-        self.paths, stop = _stop_paths(positions, self._coast, self._substeps)
+        self.paths, stop = stop_paths(positions, self._coast, self._substeps)
         self.limits = np.minimum(distance, np.minimum(stop, stop.T))  # ℓ per pair, symmetric
         self._lower = np.minimum(lower, self.paths.min(axis=1))  # grown to hold the stop path
         self._upper = np.maximum(upper, self.paths.max(axis=1))
@@ -122,13 +122,13 @@ class TeamCheck:
     def path(self, i: int, command: np.ndarray) -> np.ndarray:
         """(4, 2) path of robot i under velocity ``command`` (m/s)."""
         d = self._dt * np.asarray(command, dtype=float)
-        return _step_path(self._p0[i], self._coast[i], d, self._substeps)
+        return one_step_path(self._p0[i], self._coast[i], d, self._substeps)
 
     def slack(self, i: int, command: np.ndarray) -> tuple[float, float]:
         """(robot slack, wall slack) in m of robot i's step under ``command``; a step is
         safe when both are >= -TOLERANCE."""
         path = self.path(i, command)
-        return _slack(path, self.paths, i, self.limits[i], self._lower[i], self._upper[i])
+        return path_slack(path, self.paths, i, self.limits[i], self._lower[i], self._upper[i])
 
     def safe(self, i: int, command: np.ndarray) -> bool:
         """Whether robot i's step under ``command`` keeps every limit."""
@@ -253,7 +253,7 @@ class SafetyGuard:
         else:
             self.check_times.append(time.perf_counter() - start)
         self.team.commit(i, plan[0])
-        self._report(i, problem, plan[0], commands, shifted)
+        self._report(problem, plan[0], commands, shifted)
         return plan
 
     def _escalate(self, i, problem, plan, shifted, weights, resolver) -> np.ndarray:
@@ -277,10 +277,9 @@ class SafetyGuard:
         self.events.append((self._cycle, i, name))
         return candidates[best][1]
 
-    def _report(self, i, problem, applied, commands, shifted) -> None:
+    def _report(self, problem, applied, commands, shifted) -> None:
         """Count a first step inside R_safe of a predicted mean, and ``unavoidable`` when
-        no candidate (solution, shifted plan, scaled commands, stop) keeps
-        R_safe."""
+        no candidate (solution, shifted plan, scaled commands, stop) keeps R_safe."""
         if obstacle_clearance(problem, applied) >= 0:
             return
         self.obstacle_reports += 1

@@ -42,7 +42,7 @@ def _polyline(rel):
 
 
 @njit(cache=True)
-def _slack(path, paths, i, limits, lower, upper):
+def path_slack(path, paths, i, limits, lower, upper):
     """(min over robots k ≠ i of distance(``path``, ``paths[k]``) − ``limits[k]``, the
     smallest distance of a vertex of ``path`` inside the box ``lower``–``upper``)."""
     robots = np.inf
@@ -62,13 +62,13 @@ def _slack(path, paths, i, limits, lower, upper):
 
 
 @njit(cache=True)
-def _stop_paths(positions, coasts, substeps):
+def stop_paths(positions, coasts, substeps):
     """Every robot's stop path (n, 4, 2) and the (n, n) distances between them (inf on
     the diagonal)."""
     n = positions.shape[0]
     paths = np.empty((n, 4, 2))
     for a in range(n):
-        paths[a] = _step_path(positions[a], coasts[a], np.zeros(2), substeps)
+        paths[a] = one_step_path(positions[a], coasts[a], np.zeros(2), substeps)
     out = np.full((n, n), np.inf)
     for a in range(n):
         for b in range(a + 1, n):
@@ -76,21 +76,23 @@ def _stop_paths(positions, coasts, substeps):
     return paths, out
 
 
-def step_path(position: np.ndarray, coast: np.ndarray, displacement: np.ndarray, substeps: int):
+def step_path(
+    position: np.ndarray, coast: np.ndarray, displacement: np.ndarray, substeps: int
+) -> np.ndarray:
     """The (..., 4, 2) polyline of a step: p_0, p_0 + c, p_0 + d, p_0 + d + (d − c)/(n − 1).
 
     position p_0, coast c = (Δt/n)·w and displacement d = Δt·u, each (..., 2) in m.
     """
     position, coast, displacement = np.broadcast_arrays(position, coast, displacement)
     if position.ndim == 1:  # one robot: the compiled loop (this runs per candidate step)
-        return _step_path(position, coast, displacement, substeps)
+        return one_step_path(position, coast, displacement, substeps)
     end = position + displacement
     after = end + (displacement - coast) / (substeps - 1)
     return np.stack([position, position + coast, end, after], axis=-2)
 
 
 @njit(cache=True)
-def _step_path(p, c, d, substeps):
+def one_step_path(p, c, d, substeps):
     """:func:`step_path` of one robot, the same arithmetic in the same order."""
     out = np.empty((4, 2))
     for axis in range(2):

@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from riskenv.checks import is_number
 from riskenv.world import CollisionEvent
 
 COLLISION_KINDS: tuple[str, ...] = ("robot", "obstacle", "wall")
@@ -40,9 +41,13 @@ def after_obstacle_hit(collisions: np.ndarray, window: float = 1.0) -> np.ndarra
     robot–robot or robot–wall contact that began within ``window`` s after an obstacle
     hit one of its robots (at the same time or before). Such a robot was pushed: its
     planner's check covers its own commands, not an obstacle's push (README, Safety)."""
-    collisions = np.asarray(collisions, dtype=float).reshape(-1, 4)
-    if not (math.isfinite(window) and window >= 0):
-        raise ValueError(f"window must be a number of seconds >= 0, got {window!r}")
+    collisions = np.asarray(collisions, dtype=float)
+    if collisions.size == 0:
+        collisions = collisions.reshape(0, 4)
+    if collisions.ndim != 2 or collisions.shape[1] != 4:
+        raise ValueError(f"collisions must be (k, 4) rows, got shape {collisions.shape}")
+    if not (is_number(window) and math.isfinite(window) and window >= 0):
+        raise ValueError(f"window must be a finite number of seconds >= 0, got {window!r}")
     obstacle, robot = COLLISION_KINDS.index("obstacle"), COLLISION_KINDS.index("robot")
     hits = collisions[collisions[:, 2] == obstacle]
     out = np.zeros(len(collisions), dtype=bool)

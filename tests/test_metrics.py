@@ -94,5 +94,8 @@ def test_contacts_after_an_obstacle_hit_are_told_apart():
     assert after_obstacle_hit(events).tolist() == [False, True, True, False, False, False]
     assert after_obstacle_hit(events, window=2.0)[3]
     assert after_obstacle_hit(np.zeros((0, 4))).shape == (0,)
-    with pytest.raises(ValueError, match="window must be a number of seconds >= 0, got -1"):
-        after_obstacle_hit(events, window=-1)
+    for bad in (-1, float("inf"), "1"):
+        with pytest.raises(ValueError, match="window must be a finite number of seconds >= 0"):
+            after_obstacle_hit(events, window=bad)
+    with pytest.raises(ValueError, match=r"collisions must be \(k, 4\) rows, got shape \(4, 3\)"):
+        after_obstacle_hit(np.zeros((4, 3)))
