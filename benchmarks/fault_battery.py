@@ -747,6 +747,19 @@ def _harness(*argv: str) -> subprocess.Popen[str]:
                             text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
 
 
+def _signal(p: subprocess.Popen, sig: int) -> tuple[str, float, float] | None:
+    """Send ``sig`` to the run ``p`` and wait up to 30 s: (its stderr, when the signal
+    went, how long it took to exit), or ``None`` (killed) if it did not exit."""
+    sent = time.monotonic()
+    p.send_signal(sig)
+    try:
+        _, err = p.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        return None
+    return err, sent, time.monotonic() - sent
+
+
 def _signal_case(sig: int, workers: str, code: int) -> Callable[[Path], Outcome]:
     def action(tmp: Path) -> Outcome:
         out = tmp / "o"
@@ -756,14 +769,10 @@ def _signal_case(sig: int, workers: str, code: int) -> Callable[[Path], Outcome]
         while time.monotonic() < deadline and not _rows_at_least(out, 2):
             time.sleep(0.1)
         time.sleep(1.0)
-        sent = time.monotonic()
-        p.send_signal(sig)
-        try:
-            _, err = p.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            p.kill()
+        signalled = _signal(p, sig)
+        if signalled is None:
             return Outcome(False, "hung after the signal")
-        took = time.monotonic() - sent
+        err, _, took = signalled
         ok = (
             p.returncode == code and took < 10 and "Traceback" not in err and _rows_at_least(out, 2)
         )
@@ -854,14 +863,10 @@ def _ray_signal_case(sig: int, code: int) -> Callable[[Path], Outcome]:
         if not log.exists():
             p.kill()
             return Outcome(False, f"the episode never started: {p.communicate()[1][-200:]}")
-        sent = time.monotonic()
-        p.send_signal(sig)
-        try:
-            _, err = p.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            p.kill()
+        signalled = _signal(p, sig)
+        if signalled is None:
             return Outcome(False, "hung after the signal")
-        took = time.monotonic() - sent
+        err, sent, took = signalled
         left = list(seen)
         while time.monotonic() < sent + 15 and left:
             left = [q for q, s in seen.items() if s is not None and start_time(q) == s]
