@@ -1,14 +1,10 @@
-"""The evaluation harness: Python API, aggregation, files, figures and the CLI."""
+"""The evaluation harness's Python API: rows, aggregation, α, failures, workers,
+rendering and bad settings. The policies here are used by name (``test_evaluate:...``)
+also by test_evaluate_cli.py and test_evaluate_files.py."""
 
-import csv
-import json
 import math
-import os
-import re
-import subprocess
 import sys
 import types
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,21 +12,12 @@ from scipy import stats
 
 import riskenv
 from riskenv.env import RiskNavEnv
-from riskenv.episodes import NUMERIC_COLUMNS, ROW_KEYS, EpisodeRecord, aggregate, mean_ci95
-from riskenv.evaluate import main, run
+from riskenv.episodes import ROW_KEYS, EpisodeRecord, aggregate, mean_ci95
+from riskenv.evaluate import run
 from riskenv.overlays import Circle
-from riskenv.results import format_table
 
-ROOT = Path(__file__).resolve().parent.parent
 FAST = {"max_steps": 30}
 TAGGED = "test_evaluate:Tagged"
-# The paper's columns (SPEC.md, "Evaluation protocol") plus ours, as printed.
-PAPER_HEADERS = [
-    "Policy", "Scenario", "α", "Success", "Episodes", "Time to finish (s)", "Min d(R,R) (m)",
-    "Min d(R,O) (m)", "Mean solve (ms)", "P95 solve (ms)", "MPC solves", "Collisions",
-    "Robot collisions", "Obstacle collisions", "Wall collisions", "Solver failures",
-    "Safety interventions", "Path length (m)",
-]  # fmt: skip
 DOCUMENTED_ROW_KEYS = {
     "policy", "alpha", "scenario", "episodes", "success_rate", "time_to_finish_s",
     "min_d_rr_m", "min_d_ro_m", "mean_solve_ms", "p95_solve_ms", "mpc_solves",
@@ -93,10 +80,6 @@ class RaisesOnSeed:
         if self.seed == 8 and self.calls == 3:
             raise RuntimeError("boom on seed 8")
         return {a: np.zeros(2, dtype=np.float32) for a in observations}
-
-
-def no_nan(name):
-    raise AssertionError(f"results.json must be strict JSON, found {name}")
 
 
 def comparable(record: EpisodeRecord) -> dict:
@@ -266,186 +249,3 @@ def test_bad_settings_raise_value_errors_naming_the_value():
         run(policies=["random"], overrides={"max_step": 3})
     with pytest.raises(ValueError, match="plot=True needs out"):
         run(policies=["random"], plot=True)
-
-
-# -------------------------------------------------------------------------------- CLI
-
-
-def test_cli_prints_the_paper_table():
-    done = subprocess.run(
-        [sys.executable, "-m", "riskenv.evaluate", "--policy", "random", "--scenario", "paper-3r2o"],
-        cwd=ROOT, capture_output=True, text=True, timeout=120, check=False,
-    )  # fmt: skip
-    assert done.returncode == 0, done.stderr
-    header, rule, row = done.stdout.splitlines()[:3]
-    assert [c.strip() for c in header.strip("|").split("|")] == PAPER_HEADERS
-    cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[:5] == ["random", "paper-3r2o", "–", "No", "1"] and cells[10] == "300"
-    assert set(rule) == {"|", "-"}
-
-
-def test_cli_fills_every_column_for_the_mpc():
-    done = subprocess.run(
-        [sys.executable, "-m", "riskenv.evaluate", "--policy", "mpc", "--alpha", "0.95"],
-        cwd=ROOT, capture_output=True, text=True, timeout=300, check=False,
-    )  # fmt: skip
-    assert done.returncode == 0, done.stderr
-    header, _, row = done.stdout.splitlines()[:3]
-    assert [c.strip() for c in header.strip("|").split("|")] == PAPER_HEADERS
-    cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[:5] == ["mpc", "paper-3r2o", "0.95", "Yes", "1"]
-    assert all(float(c) >= 0 for c in cells[5:])  # time, clearances, solve times, counts
-
-
-def test_cli_bad_out_exits_2_before_running(tmp_path, capsys):
-    blocker = tmp_path / "file"
-    blocker.write_text("")
-    with pytest.raises(SystemExit) as exit_:
-        main(["--policy", "random", "--max-steps", "3", "--out", str(blocker)])
-    assert exit_.value.code == 2
-    assert "cannot be used as a directory" in capsys.readouterr().err
-
-
-def test_output_files_get_the_usual_permissions(tmp_path):
-    run(policies=["random"], overrides=FAST, out=tmp_path)
-    mask = os.umask(0)
-    os.umask(mask)
-    for name in ("results.json", "episodes.csv"):
-        assert (tmp_path / name).stat().st_mode & 0o777 == 0o666 & ~mask
-
-
-def test_cli_bad_alpha_exits_2_in_a_real_process():
-    done = subprocess.run(
-        [sys.executable, "-m", "riskenv.evaluate", "--alpha", "1.5"],
-        cwd=ROOT, capture_output=True, text=True, timeout=60, check=False,
-    )  # fmt: skip
-    assert done.returncode == 2 and "alpha must lie in (0, 1), got 1.5" in done.stderr
-
-
-@pytest.mark.parametrize(
-    ("argv", "message"),
-    [
-        (["--alpha", "1.5"], "alpha must lie in (0, 1), got 1.5"),
-        (["--alpha", "0.9", "nan"], "alpha must lie in (0, 1), got nan"),
-        (["--policy", "nope"], "unknown policy 'nope'; known policies: "),
-        (["--scenario", "nope"], "unknown scenario 'nope'; known scenarios: "),
-        (["--episodes", "0"], "episodes must be an integer >= 1, got '0'"),
-        (["--workers", "0"], "workers must be an integer >= 1, got '0'"),
-        (["--seed", "-1"], "seed must be an integer >= 0, got '-1'"),
-        (["--plot"], "--plot needs --out DIR"),
-        (["--render", "human", "--workers", "2"], "render and video need workers=1, got workers=2"),
-        (["--backend", "ray", "--video", "v.mp4"], "video need the local backend, got 'ray'"),
-        (["--address", "ray://head:10001"], "address 'ray://head:10001' needs the ray backend"),
-        (["--backend", "ray", "--address", "h:1", "--workers", "2"], "address 'h:1' the cluster's"),
-        (["--resume"], "--resume needs --out DIR"),
-        (["--sweep", "examples/sweep.toml"], "--sweep FILE gives the grid; leave out --policy"),
-    ],
-)
-def test_cli_bad_arguments_exit_2_naming_the_value(argv, message, capsys):
-    with pytest.raises(SystemExit) as exit_:
-        main(["--policy", "random", *argv])
-    assert exit_.value.code == 2
-    err = capsys.readouterr().err
-    assert message in err
-    if "unknown" in message:
-        assert "random" in err or "paper-3r2o" in err  # the known ones are listed
-
-
-def test_cli_video_without_imageio_exits_2_naming_the_extra(monkeypatch, capsys, tmp_path):
-    monkeypatch.setitem(sys.modules, "imageio", None)
-    with pytest.raises(SystemExit) as exit_:
-        main(["--policy", "random", "--video", str(tmp_path / "run.mp4")])
-    assert exit_.value.code == 2
-    assert "install imageio: pip install 'riskenv[video]'" in capsys.readouterr().err
-
-
-def test_cli_out_writes_results_episodes_and_trajectories(tmp_path, capsys):
-    argv = ["--policy", "random", TAGGED, "--alpha", "0.9", "--episodes", "2", "--max-steps", "30",
-            "--out", str(tmp_path), "--quiet"]  # fmt: skip
-    assert main(argv) == 0
-    data = json.loads((tmp_path / "results.json").read_text(), parse_constant=no_nan)
-    assert set(data) == {"rows", "meta"}
-    assert [set(r) for r in data["rows"]] == [DOCUMENTED_ROW_KEYS | CI_KEYS] * 2
-    random_row, tagged_row = data["rows"]
-    assert random_row["alpha"] is None and random_row["mean_solve_ms"] is None  # NaN → null
-    assert tagged_row["alpha"] == 0.9 and tagged_row["mean_solve_ms"] == pytest.approx(0.9)
-    meta = data["meta"]
-    assert meta["seeds"] == [7, 8] and meta["command"].endswith(
-        "--max-steps 30 --out " + str(tmp_path) + " --quiet"
-    )
-    assert meta["versions"]["riskenv"] == riskenv.__version__ and meta["overrides"] == FAST
-
-    with open(tmp_path / "episodes.csv", newline="") as f:
-        episodes = list(csv.DictReader(f))
-    assert len(episodes) == 4
-    assert {"seed", "success", *(DOCUMENTED_ROW_KEYS - {"episodes", "success_rate"})} <= set(
-        episodes[0]
-    )
-    assert [(e["policy"], e["seed"]) for e in episodes] == [
-        ("random", "7"), ("random", "8"), (TAGGED, "7"), (TAGGED, "8"),
-    ]  # fmt: skip
-    assert episodes[0]["mean_solve_ms"] == "" and episodes[0]["mpc_solves"] == "30"
-    assert float(episodes[2]["mean_solve_ms"]) == pytest.approx(0.9)
-
-    files = sorted(p.name for p in (tmp_path / "trajectories").iterdir())
-    stems = [re.sub(r"-[0-9a-f]{8}\.npz$", "", re.sub(r"~[0-9a-f]{8}", "~", f)) for f in files]
-    assert stems == [
-        "random_anone_paper-3r2o-max_steps-30-~_s7", "random_anone_paper-3r2o-max_steps-30-~_s8",
-        "test_evaluate-Tagged~_a0.9_paper-3r2o-max_steps-30-~_s7", "test_evaluate-Tagged~_a0.9_paper-3r2o-max_steps-30-~_s8",
-    ]  # fmt: skip
-    with np.load(tmp_path / "trajectories" / files[2]) as npz:
-        assert set(npz.files) == {
-            "time", "robots", "obstacles", "goals", "arrival_time", "manoeuvres",
-            "collisions", "discs",
-        }  # fmt: skip
-        assert npz["manoeuvres"].shape == (31, 2) and npz["manoeuvres"].dtype == np.uint8
-        assert npz["robots"].shape == (31, 3, 2) and npz["obstacles"].shape == (31, 2, 2)
-        assert npz["goals"].shape == (3, 2) and npz["time"][-1] == pytest.approx(6.0)
-        assert npz["discs"].shape == (3, 3)  # the discs offered at the start: x, y, radius
-        np.testing.assert_allclose(npz["discs"][:, :2], npz["robots"][0], atol=1e-5)
-        np.testing.assert_allclose(npz["discs"][:, 2], 0.9)
-    assert not [p for p in tmp_path.rglob("*") if p.name.endswith(".tmp")]  # renamed into place
-    assert "| Policy" in capsys.readouterr().out
-
-
-def test_cli_plot_writes_the_trajectory_trade_off_and_comparison_figures(tmp_path):
-    argv = ["--policy", TAGGED, "random", "--alpha", "0.9", "0.99", "--max-steps", "30",
-            "--out", str(tmp_path), "--plot", "--quiet"]  # fmt: skip
-    assert main(argv) == 0
-    pngs = sorted(p.name for p in tmp_path.glob("*.png"))
-    assert [unhashed(p) for p in pngs] == [
-        "comparison_paper-3r2o-max_steps-30-~.png",
-        "tradeoff_paper-3r2o-max_steps-30-~.png",
-        "trajectory_random_anone_paper-3r2o-max_steps-30-~_s7.png",
-        "trajectory_test_evaluate-Tagged~_a0.99_paper-3r2o-max_steps-30-~_s7.png",
-        "trajectory_test_evaluate-Tagged~_a0.9_paper-3r2o-max_steps-30-~_s7.png",
-    ]
-    for name in pngs:
-        data = (tmp_path / name).read_bytes()
-        assert data.startswith(b"\x89PNG") and len(data) > 10_000
-
-
-def test_one_alpha_and_one_policy_write_no_trade_off_or_comparison_figure(tmp_path):
-    run(policies=[TAGGED], overrides=FAST, out=tmp_path, plot=True)
-    assert [unhashed(p.name) for p in tmp_path.glob("*.png")] == [
-        "trajectory_test_evaluate-Tagged~_a0.95_paper-3r2o-max_steps-30-~_s7.png"
-    ]
-
-
-def unhashed(name):
-    """A file name without the hashes that make it unique (riskenv.results.episode_stem)."""
-    return re.sub(r"-[0-9a-f]{8}(\.\w+)$", r"\1", re.sub(r"~[0-9a-f]{8}", "~", name))
-
-
-def test_table_shows_rates_and_intervals_for_several_episodes():
-    nan = math.nan
-    row = {"policy": "mpc", "alpha": 0.9, "scenario": "paper-3r2o", "episodes": 3,
-           "success_rate": 2 / 3, **{k: 1.0 for k in NUMERIC_COLUMNS},
-           **{f"{k}_ci95": 0.25 for k in NUMERIC_COLUMNS}, "time_to_finish_s_ci95": nan}  # fmt: skip
-    single = {**{k: v for k, v in row.items() if not k.endswith("_ci95")}, "episodes": 1,
-              "success_rate": 1.0, "mpc_solves": 41.0, "mean_solve_ms": nan}  # fmt: skip
-    lines = format_table([row, single]).splitlines()
-    several = [c.strip() for c in lines[2].strip("|").split("|")]
-    one = [c.strip() for c in lines[3].strip("|").split("|")]
-    assert several[2:7] == ["0.90", "67%", "3", "1.00", "1.000 ± 0.250"]  # no CI where NaN
-    assert one[3:5] == ["Yes", "1"] and one[8] == "–" and one[10] == "41"
