@@ -47,6 +47,7 @@ def started(log, count):
 
 
 def alive(pid):
+    """Whether process ``pid`` runs (a zombie no reaper has collected counts as ended)."""
     try:
         with open(f"/proc/{pid}/stat") as f:
             return f.read().rsplit(")", 1)[1].split()[0] != "Z"

@@ -21,28 +21,27 @@ PAPER_HEADERS = [
 ]  # fmt: skip
 
 
-def test_cli_prints_the_paper_table():
+def printed_table(*argv, timeout):
+    """The table rule and the first row's cells of ``python -m riskenv.evaluate argv``,
+    after checking that it exits 0 with the paper's headers."""
     done = subprocess.run(
-        [sys.executable, "-m", "riskenv.evaluate", "--policy", "random", "--scenario", "paper-3r2o"],
-        cwd=ROOT, capture_output=True, text=True, timeout=120, check=False,
+        [sys.executable, "-m", "riskenv.evaluate", *argv],
+        cwd=ROOT, capture_output=True, text=True, timeout=timeout, check=False,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     header, rule, row = done.stdout.splitlines()[:3]
     assert [c.strip() for c in header.strip("|").split("|")] == PAPER_HEADERS
-    cells = [c.strip() for c in row.strip("|").split("|")]
+    return rule, [c.strip() for c in row.strip("|").split("|")]
+
+
+def test_cli_prints_the_paper_table():
+    rule, cells = printed_table("--policy", "random", "--scenario", "paper-3r2o", timeout=120)
     assert cells[:5] == ["random", "paper-3r2o", "–", "No", "1"] and cells[10] == "300"
     assert set(rule) == {"|", "-"}
 
 
 def test_cli_fills_every_column_for_the_mpc():
-    done = subprocess.run(
-        [sys.executable, "-m", "riskenv.evaluate", "--policy", "mpc", "--alpha", "0.95"],
-        cwd=ROOT, capture_output=True, text=True, timeout=300, check=False,
-    )  # fmt: skip
-    assert done.returncode == 0, done.stderr
-    header, _, row = done.stdout.splitlines()[:3]
-    assert [c.strip() for c in header.strip("|").split("|")] == PAPER_HEADERS
-    cells = [c.strip() for c in row.strip("|").split("|")]
+    _, cells = printed_table("--policy", "mpc", "--alpha", "0.95", timeout=300)
     assert cells[:5] == ["mpc", "paper-3r2o", "0.95", "Yes", "1"]
     assert all(float(c) >= 0 for c in cells[5:])  # time, clearances, solve times, counts
 

@@ -13,6 +13,7 @@ import types
 
 import numpy as np
 import pytest
+from faults_common import alive
 from sweep_policies import (
     CR,
     GRID,
@@ -195,15 +196,6 @@ def test_a_dying_local_worker_is_retried_once_then_recorded_failed(tmp_path):
     rows = read_rows(out)
     assert [r["seed"] for r in rows] == ["3", "4", "5", "6"]
     assert [r["error"].split(":")[0] for r in rows] == ["", "WorkerDied", "", ""]
-
-
-def alive(pid):
-    """Whether process ``pid`` runs (a zombie no reaper has collected counts as ended)."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
