@@ -111,16 +111,6 @@ def _non_negative(value: object) -> bool:
     return is_number(value) and value >= 0
 
 
-def white_noise_model(dt: float, q_vel: float) -> np.ndarray:
-    """Q of a velocity increment w ~ N(0, q_vel²I) applied before the move (the
-    obstacles' own motion, :mod:`riskenv.obstacles`): p += Δt·w, v += w."""
-    per_axis = q_vel**2 * np.array([[dt * dt, dt], [dt, 1.0]])
-    Q = np.zeros((4, 4))
-    for a in range(2):
-        Q[np.ix_([a, a + 2], [a, a + 2])] = per_axis
-    return Q
-
-
 class ObstacleBelief:
     """One robot's belief over M obstacles: a filterpy ``KalmanFilter`` per obstacle.
 
@@ -181,11 +171,11 @@ class ObstacleBelief:
         self.position_noise, self.velocity_noise = float(position_noise), float(velocity_noise)
         self.manoeuvre_noise, self.nis_limit = float(manoeuvre_noise), float(nis_limit)
         self.F, self.Q = constant_velocity_model(self.dt, position_noise, velocity_noise)
-        if world is not None:
-            self.Q = white_noise_model(self.dt, velocity_noise) + np.diag(
-                [position_noise**2] * 2 + [0.0] * 2
-            )
+        if world is not None:  # its time update is reflected_step's, not F and Q
             self._walls = np.asarray(world.workspace, dtype=float)
+        s2, v2 = self.sigma_meas**2, self.initial_speed_std**2
+        self._P0 = np.diag([s2, s2, v2, v2])  # the prior of a first measurement
+        self._manoeuvre_q = math.hypot(self.velocity_noise, self.manoeuvre_noise)
         self.H = np.hstack([np.eye(2), np.zeros((2, 2))])
         self.R = self.sigma_meas**2 * np.eye(2)
         self.kalman = kalman
@@ -243,9 +233,8 @@ class ObstacleBelief:
         z = self._checked(measurements)
         if not self._initialised:
             if self.kalman == "batched":  # the prior of _new_filter, stacked
-                s2, v2 = self.sigma_meas**2, self.initial_speed_std**2
                 self._x = np.hstack([z, np.zeros_like(z)])
-                self._P = np.broadcast_to(np.diag([s2, s2, v2, v2]), (len(z), 4, 4)).copy()
+                self._P = np.broadcast_to(self._P0, (len(z), 4, 4)).copy()
             else:
                 self._filters = [self._new_filter(zj) for zj in z]
             self._initialised = True
@@ -265,8 +254,7 @@ class ObstacleBelief:
             kf.update(zj.reshape(2, 1))
             if kf.mahalanobis**2 > self.nis_limit:  # a manoeuvre: redo it, widened
                 self.manoeuvres += 1
-                q = math.hypot(self.velocity_noise, self.manoeuvre_noise)
-                xm, Pm = self._step(x[j : j + 1], P[j : j + 1], q)
+                xm, Pm = self._step(x[j : j + 1], P[j : j + 1], self._manoeuvre_q)
                 kf.x, kf.P = xm[0].reshape(4, 1), Pm[0]
                 kf.update(zj.reshape(2, 1))
 
@@ -279,8 +267,7 @@ class ObstacleBelief:
         redo = nis > self.nis_limit  # manoeuvres: redone, widened
         if redo.any():
             self.manoeuvres += int(redo.sum())
-            q = math.hypot(self.velocity_noise, self.manoeuvre_noise)
-            prior = self._step(x[redo], P[redo], q)
+            prior = self._step(x[redo], P[redo], self._manoeuvre_q)
             x_post[redo], P_post[redo], _ = batch.update(*prior, z[redo], H, R)
         return x_post, P_post
 
@@ -315,8 +302,7 @@ class ObstacleBelief:
         kf = KalmanFilter(dim_x=4, dim_z=2)
         kf.F, kf.H, kf.Q, kf.R = self.F.copy(), self.H.copy(), self.Q.copy(), self.R.copy()
         kf.x = np.array([[z[0]], [z[1]], [0.0], [0.0]])
-        s2, v2 = self.sigma_meas**2, self.initial_speed_std**2
-        kf.P = np.diag([s2, s2, v2, v2])
+        kf.P = self._P0.copy()
         return kf
 
     def _require_initialised(self) -> None:
@@ -370,8 +356,7 @@ class ObstacleBelief:
         covs = np.empty((horizon, self.n_obstacles, 2, 2))
         for i in range(horizon):
             if self.world is None:
-                x = x @ self.F.T
-                P = self.F @ P @ self.F.T + self.Q
+                x, P = batch.predict(x, P, self.F, self.Q)
             else:
                 x, P = self._step(x, P, self.velocity_noise)
             means[i], covs[i] = x[:, :2], P[:, :2, :2]
