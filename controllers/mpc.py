@@ -23,7 +23,7 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from controllers.belief import BeliefConfig, ObstacleBelief, belief_config
-from controllers.cost import CostWeights, PlanningProblem, cost_and_gradient, rollout
+from controllers.cost import CostWeights, PlanningProblem, cost, cost_and_gradient, rollout
 from controllers.risk import B_OBS, ellipse_inflation, kappa, r_rr, r_safe
 from controllers.safety import SafetyConfig, SafetyGuard, resolve
 from controllers.solver import DEFAULT_SOLVER, SOLVERS, SolveResult, solve
@@ -153,7 +153,7 @@ def _penalised(result: Any, problem: PlanningProblem, weights: CostWeights) -> b
     that of the convex rest (goal, effort, smoothness), which lower-bounds the whole
     cost everywhere; so if the solve converged, another start cannot do better."""
     free = dataclasses.replace(weights, obstacle=0.0, robot=0.0, wall=0.0)
-    return result.cost > cost_and_gradient(result.commands, problem, free)[0] + 1e-12
+    return result.cost > cost(result.commands, problem, free) + 1e-12
 
 
 def _warm_start(
@@ -244,10 +244,13 @@ class RiskBoundedMPC:
                     for c, r in zip(problem.obstacle_means[0], problem.r_safe[0], strict=True)
                 )
             shifted = np.vstack([self._plans[i][1:], self._plans[i][-1:]])
-            commands = self._solve(i, problem, shifted)
+            if not np.all(np.isfinite(shifted)):
+                shifted = np.zeros_like(shifted)
+            weights = self._weights(problem)
+            commands = self._solve(i, problem, shifted, weights)
             if self._guard is not None:  # the hard check of the first step (issue 12)
                 commands = self._guard.filter(
-                    i, problem, commands, shifted, self._weights(problem),
+                    i, problem, commands, shifted, weights,
                     lambda start, w, p=problem: resolve(
                         p, start, w, v_max=self._scenario.v_max, solver=self.config.solver,
                         max_iterations=self.config.max_iterations,
@@ -317,16 +320,16 @@ class RiskBoundedMPC:
         scale = 1.0 / max(1.0, float(np.hypot(*(problem.goal - problem.position)))) ** 2
         return dataclasses.replace(w, goal=w.goal * scale, terminal=w.terminal * scale)
 
-    def _solve(self, i: int, problem: PlanningProblem, shifted: np.ndarray) -> np.ndarray:
-        """Minimise from each warm start with :func:`controllers.solver.solve` and keep
-        the lowest cost; if every start fails, fall back to the shifted plan (or stop,
-        if that is not finite) and count a failure. Iterations and evaluations add up
+    def _solve(
+        self, i: int, problem: PlanningProblem, shifted: np.ndarray, weights: CostWeights
+    ) -> np.ndarray:
+        """Minimise ``weights``' cost from each warm start with
+        :func:`controllers.solver.solve` and keep the lowest; if every start fails, fall
+        back to the shifted plan and count a failure. Iterations and evaluations add up
         over the starts; the outcome is the winner's. ``shifted``: robot i's last plan
-        shifted one step."""
-        if not np.all(np.isfinite(shifted)):
-            shifted = np.zeros_like(shifted)
+        shifted one step (stop where it is not finite)."""
         cfg, start = self.config, time.perf_counter()
-        weights, v_max = self._weights(problem), self._scenario.v_max
+        v_max = self._scenario.v_max
         best, iterations, evaluations = None, 0, 0
         for n, name in enumerate(cfg.warm_starts):
             converged = best is not None and best.outcome == "converged"

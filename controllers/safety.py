@@ -115,7 +115,7 @@ class TeamCheck:
         self._p0 = positions
         self._coast = np.asarray(coasts, dtype=float) * (self._dt / self._substeps)
         self.paths, stop = stop_paths(positions, self._coast, self._substeps)
-        self.limits = np.minimum(distance, np.minimum(stop, stop.T))  # ℓ per pair, symmetric
+        self.limits = np.minimum(distance, stop)  # ℓ per pair (stop is symmetric)
         self._lower = np.minimum(lower, self.paths.min(axis=1))  # grown to hold the stop path
         self._upper = np.maximum(upper, self.paths.max(axis=1))
 
@@ -258,12 +258,13 @@ class SafetyGuard:
 
     def _escalate(self, i, problem, plan, shifted, weights, resolver) -> np.ndarray:
         again = resolver(plan, with_continuation(weights, self.config.continuation))
-        if again is not None and self.team.safe(i, _applied(again)[0]):
+        again = None if again is None else _applied(again)
+        if again is not None and self.team.safe(i, again[0]):
             self.events.append((self._cycle, i, "continuation"))
-            return _applied(again)
+            return again
         candidates = [("solution", plan), ("shifted", _applied(shifted))]
         if again is not None:
-            candidates.insert(0, ("continuation", _applied(again)))
+            candidates.insert(0, ("continuation", again))
         for s in self.config.scales:
             candidates.append(("scaled", _applied(np.vstack([s * plan[:1], plan[1:]]))))
         candidates.append(("stop", np.vstack([np.zeros((1, 2)), plan[1:]])))
