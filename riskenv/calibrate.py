@@ -257,7 +257,8 @@ def save(rows: Sequence[dict[str, Any]], out: Path) -> list[Path]:
 
     text = csv_line(columns) + "".join(csv_line(cells(r)) for r in rows)
     files.append(atomic_write(out / "calibration.csv", lambda f: f.write(text)))
-    from riskenv.calibration_plot import reliability_figure, save_png
+    from riskenv.calibration_plot import reliability_figure
+    from riskenv.plots import save_png
 
     files.append(save_png(reliability_figure(rows), out / "calibration.png"))
     return files

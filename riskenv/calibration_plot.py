@@ -1,22 +1,18 @@
 """The reliability figure of :mod:`riskenv.calibrate`: nominal α against coverage after
 warm-up and after manoeuvres, and coverage against the horizon step k. Reads rows,
-draws, changes nothing."""
+draws, changes nothing: like :mod:`riskenv.plots`, on matplotlib's Agg canvas, without
+pyplot (no global backend switch, no figure kept alive)."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from riskenv.plots import save_png
-
-__all__ = ["reliability_figure", "save_png"]
+__all__ = ["reliability_figure"]
 
 PANELS = (
     ("coverage_after_warmup", "after warm-up (cycle ≥ 5)"),
@@ -55,7 +51,9 @@ def _reliability(ax: Axes, rows: Sequence[dict[str, Any]], key: str, lo: float) 
 def reliability_figure(rows: Sequence[dict[str, Any]]) -> Figure:
     """Two reliability panels (after warm-up, after manoeuvres) and the disc's coverage
     against k, one line per row (the nominal α dotted); the legend below."""
-    fig, axes = plt.subplots(1, 3, figsize=(15, 5.2))
+    fig = Figure(figsize=(15, 5.2))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 3)
     alphas = sorted({r["alpha"] for r in rows}) or [0.9, 0.99]
     lo = min(alphas) - 0.05
     for ax, (key, title) in zip(axes, PANELS, strict=False):
