@@ -11,6 +11,7 @@ import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from riskenv.columns import COLUMNS, COUNT
 from riskenv.episodes import NUMERIC_COLUMNS, EpisodeOutcome, EpisodeRecord
 from riskenv.results import (
     EPISODE_COLUMNS,
@@ -98,10 +99,14 @@ def parse_record(row: dict[str, str]) -> EpisodeRecord:
     return EpisodeRecord(policy, alpha, scenario, seed, success, **numbers, error=row["error"])
 
 
-COUNT_COLUMNS = ("mpc_solves", "collisions", "solver_failures")
-"""Columns of episodes.csv that count, so hold integers."""
-REQUIRED_COLUMNS = (*COUNT_COLUMNS, "path_length_m")
-"""Columns an episode without an error always fills."""
+COUNT_COLUMNS = tuple(c.key for c in COLUMNS if c.kind == COUNT)
+"""Columns of episodes.csv that count, so hold integers (every ``"count"`` column)."""
+REQUIRED_COLUMNS = (
+    *(c.key for c in COLUMNS if c.kind == COUNT and c.since == 1),
+    "path_length_m",
+)
+"""Columns an episode without an error always fills (the first layout's counts: a file of
+an older layout lacks the later ones)."""
 
 
 def _cell(row: dict[str, str], column: str) -> float:

@@ -205,6 +205,7 @@ def test_a_corrupt_scenarios_json_exits_2_naming_it(tmp_path, capsys):
         ({"mpc_solves": "nan"}, "mpc_solves must be a finite number >= 0 or empty, got 'nan'"),
         ({"mpc_solves": ""}, "mpc_solves is empty in an episode without an error"),
         ({"collisions": "1.5"}, "collisions must be a whole count, got '1.5'"),
+        ({"safety_interventions": "0.5"}, "safety_interventions must be a whole count, got '0.5'"),
         ({"seed": "x"}, "invalid literal for int()"),
         ({"alpha": "1.5"}, "alpha must lie in (0, 1) or be empty, got '1.5'"),
     ],
