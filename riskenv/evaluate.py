@@ -108,6 +108,8 @@ class Evaluation:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "episode_timeout", check_timeout(self.episode_timeout))
+        if not isinstance(self.options, Mapping):
+            raise ValueError(f"options must be a dict of policy options, got {self.options!r}")
         paths = {k: os.fspath(v) if isinstance(v, os.PathLike) else v
                  for k, v in self.options.items()}  # fmt: skip
         object.__setattr__(self, "options", paths)  # JSON-ready: a Path becomes its str
@@ -147,9 +149,7 @@ class Evaluation:
             raise ValueError("give at least one policy")
         for spec in policies:
             registry.load(spec)  # "unknown policy 'x'; known policies: …"
-            if (spec.startswith("__main__:") and (self.workers or 1) > 1) or (
-                spec.startswith("__main__:") and self.backend == "ray"
-            ):
+            if spec.startswith("__main__:") and ((self.workers or 1) > 1 or self.backend == "ray"):
                 raise ValueError(
                     f"policy {spec!r} lives in __main__, which worker processes do not "
                     "share: move it to a module (and name it module:Class), or use workers=1"
@@ -170,8 +170,6 @@ class Evaluation:
                 raise ValueError("alpha is set by alphas, not by options")
             if not any(registry.accepts(spec, key) for spec in policies):
                 raise ValueError(f"none of the policies {', '.join(policies)} takes option {key!r}")
-        if not isinstance(self.options, Mapping):
-            raise ValueError(f"options must be a dict of policy options, got {self.options!r}")
         for spec in policies:  # build each once: "PPO checkpoint '…' does not exist"
             resolved_options(spec, self.policy_options(spec), alphas[0])
 

@@ -25,7 +25,7 @@ from faults_common import (
 )
 
 import riskenv
-from riskenv.evaluate import main, run
+from riskenv.evaluate import Evaluation, main, run
 from riskenv.placement import sample_layout
 from riskenv.sweep import PolicyEntry, Sweep
 
@@ -338,6 +338,11 @@ def test_run_checks_its_argument_types_and_conflicts(kwargs, message):
     with pytest.raises(ValueError) as err:
         run(**{"policies": ["random"], **kwargs})
     assert message in str(err.value)
+
+
+def test_an_evaluation_checks_its_options_before_reading_them():
+    with pytest.raises(ValueError, match=r"options must be a dict of policy options, got \[\("):
+        Evaluation(policies=("random",), options=[("horizon", 4)])
 
 
 @pytest.mark.parametrize(
