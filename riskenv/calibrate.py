@@ -46,7 +46,7 @@ from riskenv.sweep import PolicyEntry
 RESAMPLES = 1000
 """Bootstrap resamples of the episodes for each 95% interval."""
 
-SUMMARY = ("all", "first_cycles", "after_warmup", "after_manoeuvre", "undisturbed")
+SUMMARY = coverage.CATEGORIES
 NAMES = {"all": "coverage", **{c: f"coverage_{c}" for c in SUMMARY[1:]}}
 
 

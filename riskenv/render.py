@@ -156,11 +156,22 @@ CAPTION_PX = 22
 """Height of the caption's letters on a video frame (pixels)."""
 
 
+_FONTS: dict[int, object] = {}
+
+
+def _font(pg, size: int):
+    """pygame's default font at ``size`` px, made once per size (not once per frame)."""
+    if not pg.font.get_init():  # first use, or pygame.quit() since: older fonts are dead
+        pg.font.init()
+        _FONTS.clear()
+    if size not in _FONTS:
+        _FONTS[size] = pg.font.Font(None, size)
+    return _FONTS[size]
+
+
 def _text_surface(pg, lines: Sequence[str], size: int, width: int):
     """Each line rendered black, shrunk to ``width`` pixels if longer: never cut off."""
-    if not pg.font.get_init():
-        pg.font.init()
-    font = pg.font.Font(None, size)
+    font = _font(pg, size)
     out = []
     for line in lines:
         rendered = font.render(line, True, (0, 0, 0))
