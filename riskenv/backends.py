@@ -65,7 +65,7 @@ from riskenv.episodes import (
     one_blas_thread,
     run_episode,
 )
-from riskenv.pool import EpisodeTimeout, Pool, WorkerDied, code_paths, timeout_error
+from riskenv.pool import EpisodeTimeout, Finished, Pool, WorkerDied, code_paths, timeout_error
 from riskenv.reaper import marking
 from riskenv.reaper import start as start_reaper
 
@@ -79,9 +79,6 @@ DEFAULT_EPISODE_TIMEOUT_S = 600.0
 """The default episode timeout (s); ``None`` or 0 means no limit."""
 RAY_CONNECT_TIMEOUT_S = 10.0
 """How long the Ray address may take to accept a TCP connection (s)."""
-
-Finished = Callable[[int, EpisodeOutcome], Any]
-"""Called with (task index, outcome) as each episode finishes."""
 
 
 class BackendUnavailable(ValueError):
