@@ -107,7 +107,7 @@ def long_episode(scenario: str, steps: int) -> dict:
         env.step({a: zero[a] for a in env.agents})
     gc.collect()
     grown = rss_mb() - before
-    done = env.simulation.steps if hasattr(env.simulation, "steps") else steps
+    done = env.simulation.steps
     env.close()
     return {"steps": int(done), "rss_growth_mb": round(grown, 1),
             "mb_per_million_steps": round(grown / done * 1e6, 1),
@@ -152,7 +152,6 @@ def main(argv: list[str] | None = None) -> int:
     if long:
         print(f"one episode of {long['steps']} steps: RSS +{long['rss_growth_mb']} MB, "
               f"{long['mb_per_million_steps']} MB per million steps")  # fmt: skip
-    OUT.parent.mkdir(exist_ok=True)
     write_json(OUT, {"meta": machine_meta(**vars(args)), "curve": curve,
                      "growth_after_100": rise, "long_episode": long})  # fmt: skip
     return 0
