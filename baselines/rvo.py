@@ -56,7 +56,7 @@ from controllers.belief import BeliefConfig, ObstacleBelief, belief_config
 from controllers.risk import kappa
 from riskenv import Circle
 from riskenv.checks import is_integer, is_number
-from riskenv.policy import configure
+from riskenv.envs.policy import configure
 
 
 @dataclass(frozen=True)
@@ -78,7 +78,7 @@ class ORCAConfig:
             that breaks symmetric deadlocks (RVO2's examples perturb theirs too).
         buffer: extra radius (m) of each robot, against robots, obstacles and walls.
             The physics does not move a disc straight at its command within a step (the
-            first sub-step coasts, see :mod:`riskenv.world`), so ORCA's exactly grazing
+            first sub-step coasts, see :mod:`riskenv.sim.world`), so ORCA's exactly grazing
             solutions would touch; 0.05 m per robot is half of b_rr (paper §3.4), so
             two robots keep R_rr = 2·R_robot + b_rr apart, like the MPC.
         slowdown_distance: inside this distance (m) of the goal the preferred speed
@@ -146,7 +146,7 @@ class ORCAPolicy:
         "config",
         *(f.name for f in dataclasses.fields(ORCAConfig) if f.name != "alpha"),
     )
-    """The keyword options (read by :mod:`riskenv.registry`): every config field but α;
+    """The keyword options (read by :mod:`riskenv.envs.registry`): every config field but α;
     the risk-aware variant is :class:`RiskAwareORCA`."""
 
     def __init__(self, config: ORCAConfig | None = None, **options: Any) -> None:

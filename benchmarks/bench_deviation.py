@@ -18,7 +18,7 @@ import numpy as np
 
 import riskenv
 from controllers import RiskBoundedMPC
-from riskenv.results import machine_meta, write_json
+from riskenv.results.files import machine_meta, write_json
 
 
 def deviations(scenario: str, seed: int, episodes: int) -> tuple[np.ndarray, int, int]:

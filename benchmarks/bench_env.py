@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 import riskenv
-from riskenv.results import machine_meta, write_json
+from riskenv.results.files import machine_meta, write_json
 
 SCENARIOS = ["paper-3r2o", "paper-5r2o", "paper-5r4o", "random-20r20o"]
 

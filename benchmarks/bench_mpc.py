@@ -35,7 +35,7 @@ import controllers.mpc as mpc
 import riskenv
 from controllers import BeliefConfig, ObstacleBelief, PlanningProblem, RiskBoundedMPC
 from controllers.belief import KALMANS
-from riskenv.results import machine_meta, write_json
+from riskenv.results.files import machine_meta, write_json
 
 CASES = [(n, a) for n in ("paper-3r2o", "paper-5r2o", "paper-5r4o") for a in (0.90, 0.95, 0.99)]
 TEAM = "random-50r50o"

@@ -27,7 +27,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 import riskenv
 from baselines.ppo.policy import PPOPolicy
 from baselines.ppo.vec_env import RobotSlotsVecEnv, SlotMonitor
-from riskenv.results import machine_meta, write_json
+from riskenv.results.files import machine_meta, write_json
 
 TRAINING = {"paper-3r2o": ("paper-3r2o",), "3 presets": ("paper-3r2o", "paper-5r2o", "paper-5r4o")}
 ACTING = ("paper-3r2o", "paper-5r2o", "paper-5r4o", "circle-8")

@@ -23,7 +23,7 @@ import numpy as np
 import riskenv
 from baselines.rvo import ORCAPolicy
 from controllers.belief import ObstacleBelief
-from riskenv.results import machine_meta, write_json
+from riskenv.results.files import machine_meta, write_json
 
 SCENARIOS = [
     "circle-10", "circle-50", "circle-100", "circle-250",

@@ -4,7 +4,7 @@
         [--every 100] [--policy mpc] [--steps 1000000] [--harness]
 
 Part 1 runs ``--episodes`` episodes of ``--policy`` one after another in this process,
-exactly as the harness's one-worker backend does (:func:`riskenv.episodes.run_episode`,
+exactly as the harness's one-worker backend does (:func:`riskenv.episodes.records.run_episode`,
 a fresh env and policy per episode, BLAS on one thread), and prints the resident set
 size (RSS, from ``/proc/self/statm``) every ``--every`` episodes. The target is under
 5% growth from episode 100 to the end. ``--harness`` runs them through
@@ -12,8 +12,8 @@ size (RSS, from ``/proc/self/statm``) every ``--every`` episodes. The target is 
 seconds, which adds what the harness keeps per episode. Part 2 steps one environment
 with zero actions for ``--steps`` steps (``max_steps`` raised to match) and reports
 the growth of RSS per million steps: the recorder keeps every step
-(``riskenv.metrics``), which is why ``max_steps`` has a ceiling
-(:data:`riskenv.scenario.MAX_STEPS_CEILING`).
+(``riskenv.sim.metrics``), which is why ``max_steps`` has a ceiling
+(:data:`riskenv.scenarios.scenario.MAX_STEPS_CEILING`).
 Writes ``benchmarks/results/bench_soak.json``.
 """
 
@@ -29,9 +29,10 @@ from pathlib import Path
 import numpy as np
 
 from riskenv import scenarios
-from riskenv.env import RiskNavEnv
-from riskenv.episodes import EpisodeTask, one_blas_thread, run_episode
-from riskenv.results import machine_meta, write_json
+from riskenv.envs.navigation import RiskNavEnv
+from riskenv.episodes.loop import one_blas_thread, run_episode
+from riskenv.episodes.records import EpisodeTask
+from riskenv.results.files import machine_meta, write_json
 
 OUT = Path(__file__).resolve().parent / "results" / "bench_soak.json"
 PAGE = os.sysconf("SC_PAGE_SIZE")

@@ -30,9 +30,9 @@ from threadpoolctl import threadpool_limits
 import controllers.mpc as mpc
 import riskenv
 from controllers.solver import OUTCOMES
-from riskenv.episodes import mean_ci95
+from riskenv.episodes.records import mean_ci95
 from riskenv.evaluate import run
-from riskenv.results import machine_meta, write_json
+from riskenv.results.files import machine_meta, write_json
 
 PRESETS = ("paper-3r2o", "paper-5r2o", "paper-5r4o")
 ALPHAS = (0.90, 0.95, 0.99)

@@ -32,9 +32,9 @@ from pathlib import Path
 
 import riskenv
 from riskenv import scenarios
-from riskenv.episodes import EpisodeRecord
+from riskenv.episodes.records import EpisodeRecord
 from riskenv.evaluate import Evaluation, evaluate
-from riskenv.results import machine_meta, write_json
+from riskenv.results.files import machine_meta, write_json
 from riskenv.sweep import PolicyEntry, Sweep
 
 SOLVE_TIMES = ("mean_solve_ms", "p95_solve_ms")

@@ -1,5 +1,5 @@
 """Every preset and family instance places on every seed: sample the layouts of many
-seeds exactly as ``env.reset(seed=s)`` does (:func:`riskenv.placement.sample_layout` on
+seeds exactly as ``env.reset(seed=s)`` does (:func:`riskenv.scenarios.placement.sample_layout` on
 the placement stream), count the restarts, and fail on any seed that does not place.
 
     python benchmarks/check_placement.py [--seeds 100000] [--first 0]
@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from riskenv import scenarios
-from riskenv.placement import PlacementError, check_layout, sample_layout
-from riskenv.results import machine_meta
+from riskenv.results.files import machine_meta
+from riskenv.scenarios.placement import PlacementError, check_layout, sample_layout
 
 SCENARIOS = (
     *scenarios.names(),
@@ -33,7 +33,7 @@ OUT = Path(__file__).resolve().parent / "results" / "placement.json"
 
 
 def placement_stream(seed: int) -> np.random.Generator:
-    """The placement generator of ``env.reset(seed=seed)`` (riskenv.env)."""
+    """The placement generator of ``env.reset(seed=seed)`` (riskenv.envs.navigation)."""
     root = np.random.SeedSequence(seed)
     return np.random.default_rng(root.spawn(1)[0].spawn(3)[0])
 

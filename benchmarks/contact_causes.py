@@ -4,7 +4,7 @@
 
 Reads every ``DIR/trajectories/*.npz`` of a harness run (``--out DIR``) and splits its
 robot–robot and robot–wall contacts into those that began within ``--window`` s after
-an obstacle hit one of their robots (:func:`riskenv.metrics.after_obstacle_hit`: a
+an obstacle hit one of their robots (:func:`riskenv.sim.metrics.after_obstacle_hit`: a
 robot pushed by an obstacle, which the MPC's safety check cannot prevent) and the rest.
 Prints one row per directory and writes ``benchmarks/results/contact_causes.json``.
 """
@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from riskenv.metrics import COLLISION_KINDS, after_obstacle_hit
-from riskenv.results import machine_meta, write_json
+from riskenv.results.files import machine_meta, write_json
+from riskenv.sim.metrics import COLLISION_KINDS, after_obstacle_hit
 
 OUT = Path(__file__).resolve().parent / "results" / "contact_causes.json"
 

@@ -16,7 +16,7 @@ is the expected one:
   files it should write).
 
 Prints one line per failing case, a table per class and the pass rate; writes
-``benchmarks/results/fault_battery.json``. CLI cases run ``riskenv.cli.main``
+``benchmarks/results/fault_battery.json``. CLI cases run ``riskenv.evaluate.cli.main``
 in this process (an exception escaping it is a traceback); process faults run real
 subprocesses. The cases live in ``benchmarks/faults/``, one module per class.
 """

@@ -3,7 +3,7 @@ known walls, capped at the known speed limit (beyond the paper's plain §3.3 mod
 
 What a robot knows from the scenario, as prior knowledge and not ground truth: the
 workspace rectangle, the obstacle radius, the speed cap, the velocity process noise and
-the rule of :mod:`riskenv.obstacles`: a velocity component that would carry the disc
+the rule of :mod:`riskenv.sim.obstacles`: a velocity component that would carry the disc
 into a wall within two steps is reversed. It never sees an obstacle's true state.
 
 One step of a Gaussian belief N(x, P), x = [x, y, vx, vy], through that rule

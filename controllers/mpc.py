@@ -29,8 +29,8 @@ from controllers.safety import SafetyConfig, SafetyGuard, resolve
 from controllers.solver import DEFAULT_SOLVER, SOLVERS, SolveResult, solve
 from riskenv import Circle, Polyline
 from riskenv.checks import from_fields, is_integer, is_number
-from riskenv.policy import configure
-from riskenv.render import PALETTE
+from riskenv.envs.policy import configure
+from riskenv.sim.overlays import PALETTE
 
 INFLATIONS = ("risk", "ellipse", "mean")
 __all__ = ["INFLATIONS", "SOLVERS", "MPCConfig", "RiskBoundedMPC", "SolveResult", "solve"]
@@ -180,7 +180,7 @@ class RiskBoundedMPC:
     """
 
     OPTIONS: tuple[str, ...] = ("config", *(f.name for f in dataclasses.fields(MPCConfig)))
-    """The keyword options the constructor takes (read by :mod:`riskenv.registry`)."""
+    """The keyword options the constructor takes (read by :mod:`riskenv.envs.registry`)."""
 
     def __init__(self, config: MPCConfig | None = None, **options: Any) -> None:
         self.config = configure(self, config, MPCConfig, options)

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.stats import chi2
 
-from riskenv.checks import is_real
+from riskenv.checks import check_alpha
 
 B_OBS = 0.15
 """b_obs: robot–obstacle buffer in m (paper §3.4)."""
@@ -24,11 +24,7 @@ B_RR = 0.10
 
 def kappa(alpha: float) -> float:
     """κ(α) = sqrt(χ²₂⁻¹(α)), the inflation factor of σ_max (paper §3.4); α ∈ (0, 1)."""
-    if not is_real(alpha):
-        raise ValueError(f"alpha must be a number in (0, 1), got {alpha!r}")
-    if not 0.0 < alpha < 1.0:  # also rejects NaN
-        raise ValueError(f"alpha must lie in (0, 1), got {alpha}")
-    return _kappa(float(alpha))
+    return _kappa(check_alpha(alpha))
 
 
 @functools.lru_cache(maxsize=64)

@@ -1,7 +1,7 @@
 """The path of one robot's control step and distances between such paths (the safety
 check's geometry, :mod:`controllers.safety`).
 
-A step is what the physics does with a command (:mod:`riskenv.world`): in the first of
+A step is what the physics does with a command (:mod:`riskenv.sim.world`): in the first of
 the n sub-steps a disc coasts at the velocity w it had, then moves so that it ends at
 p_0 + Δt·u and coasts on at w' = (n·u − w)/(n − 1). Its path is the polyline
 p_0 → p_0 + c → p_0 + d → p_0 + d + (d − c)/(n − 1), with c = (Δt/n)·w and d = Δt·u. All

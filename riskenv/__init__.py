@@ -6,16 +6,16 @@ obs, infos = env.reset(seed=7)
 """
 
 from riskenv import scenarios
-from riskenv.env import RiskNavEnv, env, parallel_env
-from riskenv.metrics import EpisodeMetrics, EpisodeRecorder
-from riskenv.observation import Observation, ObservationLayout
-from riskenv.overlays import Circle, Polyline
-from riskenv.patterns import CirclePlacement, CrossingPlacement, LanesPlacement
-from riskenv.placement import FixedPlacement, Layout, PlacementError, RandomPlacement
-from riskenv.rewards import RewardWeights
-from riskenv.scenario import Scenario
-from riskenv.single_agent import SingleRobotNavEnv, register
-from riskenv.world import CollisionEvent
+from riskenv.envs.navigation import RiskNavEnv, env, parallel_env
+from riskenv.envs.observation import Observation, ObservationLayout
+from riskenv.envs.rewards import RewardWeights
+from riskenv.envs.single_agent import SingleRobotNavEnv, register
+from riskenv.scenarios.patterns import CirclePlacement, CrossingPlacement, LanesPlacement
+from riskenv.scenarios.placement import FixedPlacement, Layout, PlacementError, RandomPlacement
+from riskenv.scenarios.scenario import Scenario
+from riskenv.sim.metrics import EpisodeMetrics, EpisodeRecorder
+from riskenv.sim.overlays import Circle, Polyline
+from riskenv.sim.world import CollisionEvent
 
 __version__ = "0.1.0"
 

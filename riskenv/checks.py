@@ -1,4 +1,5 @@
-"""Type checks shared by every configuration's validation (numbers, not bools)."""
+"""Type checks shared by every configuration's validation (numbers, not bools), and the
+one rule for α and for counts, shared by the harness and :func:`controllers.risk.kappa`."""
 
 from __future__ import annotations
 
@@ -36,3 +37,22 @@ def from_fields(values: Mapping[str, Any], kind: type, label: str) -> Any:
             f"fields are: {', '.join(sorted(known))}"
         )
     return kind(**values)
+
+
+def check_alpha(alpha: Any) -> float:
+    """``alpha`` as a float if it is a number in the open interval (0, 1), else
+    ``ValueError`` naming it: the one rule for α, of the harness and of κ(α)."""
+    if not is_real(alpha):
+        raise ValueError(
+            f"alpha must be a number in (0, 1), got {alpha!r} ({type(alpha).__name__})"
+        )
+    if not 0 < alpha < 1:  # also rejects NaN
+        raise ValueError(f"alpha must lie in (0, 1), got {alpha}")
+    return float(alpha)
+
+
+def check_count(name: str, value: Any, low: int = 1) -> int:
+    """``value`` as an int if it is an integer >= ``low``, else ``ValueError``."""
+    if not is_integer(value) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)

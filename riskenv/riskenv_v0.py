@@ -8,6 +8,6 @@ learning results (observations, rewards, dynamics); code that names ``riskenv_v0
 keeps getting this one. ``riskenv.parallel_env`` is always the newest.
 """
 
-from riskenv.env import env, parallel_env
+from riskenv.envs.navigation import env, parallel_env
 
 __all__ = ["env", "parallel_env"]

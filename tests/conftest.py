@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import riskenv
-from riskenv.world import World
+from riskenv.sim.world import World
 
 PRESETS = riskenv.scenarios.names()
 

@@ -177,3 +177,13 @@ class NotesPidAndNaps(Steady):
             f.write(f"{os.getpid()}\n")
         time.sleep(self.nap)
         super().reset(env, seed)
+
+
+class Built(Steady):
+    """Steady, noting every time it is built (``BUILT``), to count constructions per row."""
+
+    BUILT: ClassVar[list] = []
+
+    def __init__(self, alpha: float = 0.5, gain: float = 1.0) -> None:
+        Built.BUILT.append((alpha, gain))
+        super().__init__(alpha, gain)

@@ -10,7 +10,8 @@ import pytest
 from scipy.stats import ncx2
 
 import riskenv
-from riskenv import calibrate, coverage
+from riskenv import calibrate
+from riskenv.calibrate import coverage
 
 ALPHAS = (0.90, 0.95, 0.99)
 

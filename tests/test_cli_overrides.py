@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from riskenv.cli import parse_value
 from riskenv.evaluate import main
+from riskenv.evaluate.arguments import parse_value
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -11,12 +11,16 @@ from pathlib import Path
 import pytest
 
 import riskenv
-from riskenv import columns, report
-from riskenv.episodes import ROW_KEYS, EpisodeTask, run_episode
+from riskenv import report
+from riskenv.episodes import columns
+from riskenv.episodes.loop import run_episode
+from riskenv.episodes.records import ROW_KEYS, EpisodeTask
 from riskenv.evaluate import run
-from riskenv.plots import TRADEOFF_PANELS
 from riskenv.policy import RandomPolicy
-from riskenv.results import EPISODE_COLUMNS, HEADERS, SUMMARY_COLUMNS
+from riskenv.results.dataset import read_episodes
+from riskenv.results.files import EPISODE_COLUMNS, SUMMARY_COLUMNS
+from riskenv.results.plots import TRADEOFF_PANELS
+from riskenv.results.table import HEADERS
 
 ROOT = Path(__file__).resolve().parent.parent
 KINDS = ("collisions_robot", "collisions_obstacle", "collisions_wall")
@@ -85,12 +89,12 @@ def test_a_column_added_to_the_spec_reaches_every_output(tmp_path):
         """
         import csv, json, sys
         from pathlib import Path
-        from riskenv import columns as C
+        from riskenv.episodes import columns as C
         C.COLUMNS = (*C.COLUMNS, C.Column("acts", "Acts", 1, C.COUNT, C.statistic("acts"),
                                           "act calls", since=C.LAYOUT_VERSION + 1))
         C.KEYS, C.LAYOUT_VERSION = tuple(c.key for c in C.COLUMNS), C.LAYOUT_VERSION + 1
         from riskenv.evaluate import run
-        from riskenv import report
+        from riskenv.results.dataset import read_episodes
 
         class Counting:
             def reset(self, env, seed=None):
@@ -112,7 +116,7 @@ def test_a_column_added_to_the_spec_reaches_every_output(tmp_path):
         lines = (out / "episodes.csv").read_text().splitlines()
         old = [",".join(line.split(",")[:-2] + line.split(",")[-1:]) for line in lines]
         (out / "episodes.csv").write_text("\\n".join(old) + "\\n")  # the layout before "acts"
-        print(report.read_episodes(out / "episodes.csv")[0].acts)
+        print(read_episodes(out / "episodes.csv")[0].acts)
         """
     )
     done = subprocess.run(
@@ -126,7 +130,7 @@ def test_a_column_added_to_the_spec_reaches_every_output(tmp_path):
 def test_an_episodes_csv_of_the_first_layout_reports_and_resumes(tmp_path, capsys):
     out = tmp_path / "out"
     run(policies=["random"], seed=3, episodes=2, overrides={"max_steps": 6}, out=out)
-    full = report.read_episodes(out / "episodes.csv")
+    full = read_episodes(out / "episodes.csv")
     first = columns.keys_of_layout(1)
     assert set(columns.KEYS) - set(first) == {*KINDS, "safety_interventions"}
     old = ["policy", "alpha", "scenario", "seed", "success", *first, "error"]
@@ -140,7 +144,7 @@ def test_an_episodes_csv_of_the_first_layout_reports_and_resumes(tmp_path, capsy
     assert report.main([str(out)]) == 0
     table = capsys.readouterr().out
     assert "| random | paper-3r2o[max_steps=6] |" in table or "| random | paper-3r2o" in table
-    older = report.read_episodes(out / "episodes.csv")
+    older = read_episodes(out / "episodes.csv")
     assert [r.collisions for r in older] == [r.collisions for r in full]
     assert all(r.collisions_robot != r.collisions_robot for r in older)  # unknown: NaN
 

@@ -6,7 +6,7 @@ import pytest
 import riskenv
 from baselines.dmpc import DeterministicMPC
 from controllers import MPCConfig, ObstacleBelief, RiskBoundedMPC
-from riskenv import registry
+from riskenv.envs import registry
 
 
 def actions_of(env, policy, seed, steps):

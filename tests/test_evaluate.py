@@ -11,10 +11,10 @@ import pytest
 from scipy import stats
 
 import riskenv
-from riskenv.env import RiskNavEnv
-from riskenv.episodes import ROW_KEYS, EpisodeRecord, aggregate, mean_ci95
+from riskenv.envs.navigation import RiskNavEnv
+from riskenv.episodes.records import ROW_KEYS, EpisodeRecord, aggregate, mean_ci95
 from riskenv.evaluate import run
-from riskenv.overlays import Circle
+from riskenv.sim.overlays import Circle
 
 FAST = {"max_steps": 30}
 TAGGED = "test_evaluate:Tagged"
@@ -232,7 +232,8 @@ def test_video_streams_every_frame_to_imageio(monkeypatch, tmp_path):
 
 
 def test_every_video_frame_names_the_episode_and_its_state():
-    from riskenv.episodes import EpisodeTask, frame_caption, title_lines
+    from riskenv.episodes.records import EpisodeTask
+    from riskenv.episodes.video import frame_caption, title_lines
 
     task = EpisodeTask("mpc", 0.95, riskenv.scenarios.get("paper-3r2o"), 7)
     assert frame_caption(task, 3.2, 1) == "mpc · α 0.95 · seed 7 · t 3.2 s · 1 collision"

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from riskenv.episodes import NUMERIC_COLUMNS
+from riskenv.episodes.records import NUMERIC_COLUMNS
 from riskenv.evaluate import main
-from riskenv.results import format_table
+from riskenv.results.table import format_table
 
 ROOT = Path(__file__).resolve().parent.parent
 # The paper's columns (SPEC.md, "Evaluation protocol") plus ours, as printed.
@@ -19,31 +19,64 @@ PAPER_HEADERS = [
     "Robot collisions", "Obstacle collisions", "Wall collisions", "Solver failures",
     "Safety interventions", "Path length (m)",
 ]  # fmt: skip
+# What the CLI prints by default: the paper's columns and collisions, short enough for a terminal.
+DEFAULT_HEADERS = [
+    "Policy", "Scenario", "α", "Success", "Episodes", "Time (s)", "Min d(R,R)", "Min d(R,O)",
+    "Mean solve (ms)", "Collisions",
+]  # fmt: skip
 
 
-def printed_table(*argv, timeout):
+def printed_table(*argv, timeout, headers=PAPER_HEADERS):
     """The table rule and the first row's cells of ``python -m riskenv.evaluate argv``,
-    after checking that it exits 0 with the paper's headers."""
+    after checking that it exits 0 with ``headers``."""
     done = subprocess.run(
         [sys.executable, "-m", "riskenv.evaluate", *argv],
         cwd=ROOT, capture_output=True, text=True, timeout=timeout, check=False,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     header, rule, row = done.stdout.splitlines()[:3]
-    assert [c.strip() for c in header.strip("|").split("|")] == PAPER_HEADERS
+    assert [c.strip() for c in header.strip("|").split("|")] == headers
     return rule, [c.strip() for c in row.strip("|").split("|")]
 
 
 def test_cli_prints_the_paper_table():
-    rule, cells = printed_table("--policy", "random", "--scenario", "paper-3r2o", timeout=120)
+    argv = ("--policy", "random", "--scenario", "paper-3r2o", "--columns", "all")
+    rule, cells = printed_table(*argv, timeout=120)
     assert cells[:5] == ["random", "paper-3r2o", "–", "No", "1"] and cells[10] == "300"
     assert set(rule) == {"|", "-"}
 
 
 def test_cli_fills_every_column_for_the_mpc():
-    _, cells = printed_table("--policy", "mpc", "--alpha", "0.95", timeout=300)
+    argv = ("--policy", "mpc", "--alpha", "0.95", "--columns", "all")
+    _, cells = printed_table(*argv, timeout=300)
     assert cells[:5] == ["mpc", "paper-3r2o", "0.95", "Yes", "1"]
     assert all(float(c) >= 0 for c in cells[5:])  # time, clearances, solve times, counts
+
+
+def test_cli_prints_a_table_that_fits_a_terminal_by_default():
+    rule, cells = printed_table("--policy", "mpc", "--alpha", "0.95", "--quiet", timeout=300,
+                                headers=DEFAULT_HEADERS)  # fmt: skip
+    assert cells[:5] == ["mpc", "paper-3r2o", "0.95", "Yes", "1"] and cells[9] == "0"
+    assert len(rule) <= 120
+
+
+def test_cli_prints_the_columns_asked_for(capsys):
+    assert main(["--policy", "random", "--max-steps", "3", "--quiet",
+                 "--columns", "collisions_wall", "mpc_solves"]) == 0  # fmt: skip
+    header = capsys.readouterr().out.splitlines()[0]
+    assert [c.strip() for c in header.strip("|").split("|")][5:] == [
+        "Wall collisions",
+        "MPC solves",
+    ]
+
+
+def test_cli_names_an_unknown_column(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["--policy", "random", "--max-steps", "3", "--columns", "speed"])
+    assert exit_.value.code == 2
+    assert "--columns: unknown column(s) 'speed'; give 'default', 'all' or some of: " in (
+        capsys.readouterr().err
+    )
 
 
 def test_cli_bad_out_exits_2_before_running(tmp_path, capsys):

@@ -100,5 +100,25 @@ def test_one_alpha_and_one_policy_write_no_trade_off_or_comparison_figure(tmp_pa
 
 
 def unhashed(name):
-    """A file name without the hashes that make it unique (riskenv.results.episode_stem)."""
+    """A file name without the hashes that make it unique (riskenv.results.table.episode_stem)."""
     return re.sub(r"-[0-9a-f]{8}(\.\w+)$", r"\1", re.sub(r"~[0-9a-f]{8}", "~", name))
+
+
+@pytest.mark.parametrize("sweep", [False, True])
+def test_each_policy_row_is_built_once_before_its_episodes(tmp_path, monkeypatch, sweep):
+    # a policy whose constructor is costly (PPO loads its checkpoint) is built once per
+    # row to check it and resolve its options, then once per episode; --out adds none
+    from sweep_policies import Built
+
+    monkeypatch.setattr(Built, "BUILT", [])
+    if sweep:
+        path = tmp_path / "grid.toml"
+        path.write_text(
+            'alphas = [0.9]\nseeds = {start = 3, count = 2}\n[[policy]]\nname = "sweep_policies:Built"\n'
+            '[[scenario]]\nname = "paper-3r2o"\noverrides = {max_steps = 3}\n'
+        )
+        run(sweep=str(path), out=tmp_path / "out", progress=False)
+    else:
+        run(policies=["sweep_policies:Built"], alphas=[0.9], seed=3, episodes=2,
+            overrides={"max_steps": 3}, out=tmp_path / "out", progress=False)  # fmt: skip
+    assert len(Built.BUILT) == 1 + 2

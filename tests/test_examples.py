@@ -54,7 +54,7 @@ def test_run_mpc_reaches_every_goal_without_collisions():
 
 def test_custom_policy_loads_by_module_path_and_drives():
     import riskenv
-    from riskenv import registry
+    from riskenv.envs import registry
 
     policy = registry.make("examples.custom_policy:MyPolicy", keep_away=1.0)
     env = riskenv.parallel_env("paper-3r2o", max_steps=60)
@@ -220,7 +220,7 @@ def test_render_human_without_a_screen_exits_2_saying_why():
 
 
 def test_display_problem_names_the_cause():
-    from riskenv.render import display_problem
+    from riskenv.sim.render import display_problem
 
     assert (
         display_problem({"SDL_VIDEODRIVER": "dummy", "DISPLAY": ":0"})

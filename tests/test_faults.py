@@ -26,7 +26,7 @@ from faults_common import (
 
 import riskenv
 from riskenv.evaluate import Evaluation, main, run
-from riskenv.placement import sample_layout
+from riskenv.scenarios.placement import sample_layout
 from riskenv.sweep import PolicyEntry, Sweep
 
 # --------------------------------------------------------------------------- writers
@@ -265,7 +265,7 @@ def test_every_seed_places_paper_5r4o_52193_deterministically():
     assert all(np.array_equal(first[a], again[a]) for a in first)
     layout, restarts = sample_layout(sc, placement_stream(52193))
     assert restarts == 1  # the first layout jammed; the restart placed it
-    riskenv.placement.check_layout(layout, *sc.geometry, sc.obstacle_max_speed)
+    riskenv.scenarios.placement.check_layout(layout, *sc.geometry, sc.obstacle_max_speed)
 
 
 def test_seeds_that_placed_at_once_keep_their_layout():
@@ -349,7 +349,8 @@ def test_an_evaluation_checks_its_options_before_reading_them():
     "kind", ["bool", "bool-list", "complex", "str", "datetime", "datetime64", "object", "none"]
 )
 def test_actions_that_are_not_real_numbers_fail_naming_the_agent(kind):
-    from riskenv.episodes import EpisodeTask, run_episode
+    from riskenv.episodes.loop import run_episode
+    from riskenv.episodes.records import EpisodeTask
 
     sc = riskenv.scenarios.get("paper-3r2o").replace(max_steps=3)
     task = EpisodeTask("fault_policies:BadAction", 0.9, sc, 7, options=(("kind", kind),))

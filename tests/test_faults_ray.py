@@ -1,6 +1,6 @@
 """Faults on Ray, for real, in subprocesses: an unreachable address, a RAY_ADDRESS that
 is not used, and a harness killed or terminated on Ray, none of whose processes may
-outlive it (the watchdog, riskenv.reaper); the rest is in test_faults."""
+outlive it (the watchdog, riskenv.backends.reaper); the rest is in test_faults."""
 
 import os
 import signal
@@ -168,7 +168,7 @@ def test_the_watchdog_kills_only_what_carries_the_mark_and_what_runs_below_it():
         (grandchild,) = below(marked)  # unmarked, below a marked one
         assert f"RISKENV_RAY_OWNER={parent.pid}".encode() not in environ(grandchild)
         mine = {p: processes()[p][1] for p in (marked, grandchild)}
-        reaper = subprocess.Popen([*HARNESS[:1], "-m", "riskenv.reaper", str(parent.pid)],
+        reaper = subprocess.Popen([*HARNESS[:1], "-m", "riskenv.backends.reaper", str(parent.pid)],
                                   cwd=ROOT, env=ENV, start_new_session=True)  # fmt: skip
         time.sleep(1.5)  # it watches the family, as it watches a harness
         parent.kill()

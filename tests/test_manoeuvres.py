@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import riskenv
-from riskenv.obstacles import (
+from riskenv.sim.obstacles import (
     OBSTACLE_CONTACT,
     REFLECTION,
     ROBOT_CONTACT,

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from conftest import fixed_env
 
-from riskenv.metrics import EpisodeRecorder, after_obstacle_hit
-from riskenv.world import CollisionEvent
+from riskenv.sim.metrics import EpisodeRecorder, after_obstacle_hit
+from riskenv.sim.world import CollisionEvent
 
 
 def test_recorder_computes_the_papers_columns_by_hand():

@@ -8,8 +8,9 @@ import controllers.mpc as mpc_module
 import controllers.solver as solver_module
 import riskenv
 from controllers import SOLVERS, CostWeights, MPCConfig, RiskBoundedMPC
-from riskenv import registry
-from riskenv.episodes import EpisodeTask, run_episode
+from riskenv.envs import registry
+from riskenv.episodes.loop import run_episode
+from riskenv.episodes.records import EpisodeTask
 
 
 def run(env, policy, seed):

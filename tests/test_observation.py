@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import riskenv
-from riskenv.observation import ObservationLayout
+from riskenv.envs.observation import ObservationLayout
 
 
 def test_layout_encodes_the_documented_offsets():

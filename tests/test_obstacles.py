@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import riskenv
-from riskenv.obstacles import next_velocities
+from riskenv.sim.obstacles import next_velocities
 
 KW = {"max_speed": 1.0, "radius": 0.35, "workspace": (10.0, 10.0), "dt": 0.2}
 

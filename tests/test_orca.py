@@ -17,7 +17,7 @@ from baselines.orca import (
 )
 from baselines.rvo import ORCAConfig, ORCAPolicy, RiskAwareORCA, preferred_velocities
 from controllers.risk import kappa
-from riskenv import registry
+from riskenv.envs import registry
 
 S3 = math.sqrt(3.0)
 

@@ -10,9 +10,11 @@ import numpy as np
 import pytest
 from matplotlib.colors import to_rgb
 
-from riskenv import plots, scenarios
-from riskenv.episodes import EpisodeRecord, EpisodeTask, run_episode
-from riskenv.render import OBSTACLE_COLOR
+from riskenv import scenarios
+from riskenv.episodes.loop import run_episode
+from riskenv.episodes.records import EpisodeRecord, EpisodeTask
+from riskenv.results import plots
+from riskenv.sim.overlays import OBSTACLE_COLOR
 
 
 def extents(fig, texts):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import riskenv
-from riskenv import registry
+from riskenv.envs import registry
 from riskenv.policy import Policy, RandomPolicy, overlays, statistics
 
 
@@ -26,7 +26,7 @@ class Still:
 
 
 def test_random_is_registered_by_entry_point():
-    assert registry.known()["random"] == "riskenv.policy:RandomPolicy"
+    assert registry.known()["random"] == "riskenv.envs.policy:RandomPolicy"
     assert registry.load("random") is RandomPolicy
 
 

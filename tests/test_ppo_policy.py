@@ -14,7 +14,8 @@ import riskenv
 from baselines.ppo import checkpoint as checkpoints
 from baselines.ppo.policy import PPOPolicy
 from baselines.ppo.training import TrainConfig
-from riskenv import evaluate, registry
+from riskenv import evaluate
+from riskenv.envs import registry
 
 SHIPPED = checkpoints.shipped()
 
@@ -205,7 +206,7 @@ class Block(importlib.abc.MetaPathFinder):
         if name.split(".")[0] in ("torch", "stable_baselines3"):
             raise ModuleNotFoundError(f"No module named {name!r}")
 sys.meta_path.insert(0, Block())
-from riskenv.cli import main
+from riskenv.evaluate.cli import main
 raise SystemExit(main(["--policy", "ppo"]))
 """
 

@@ -5,8 +5,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import riskenv
-from riskenv.observation import ObservationLayout
-from riskenv.placement import check_layout
+from riskenv.envs.observation import ObservationLayout
+from riskenv.scenarios.placement import check_layout
 
 finite = st.floats(-50, 50, allow_nan=False, allow_infinity=False)
 

@@ -23,7 +23,8 @@ from sweep_policies import (
 
 from riskenv import report
 from riskenv.evaluate import main
-from riskenv.results import EPISODE_COLUMNS
+from riskenv.evaluate.definitions import SCENARIOS_FILE
+from riskenv.results.files import EPISODE_COLUMNS
 
 
 def test_resume_after_an_interrupt_runs_only_the_missing_episodes(tmp_path, capsys, monkeypatch):
@@ -131,7 +132,7 @@ def test_resume_may_add_seeds_and_scenarios_and_records_them_all(tmp_path):
     assert run_sweep(tmp_path, policy_grid("random", "[3]"))[0] == 0
     crossing = policy_grid("random", "[3, 4]") + '[[scenario]]\nname = "crossing"\n'
     assert run_sweep(tmp_path, crossing, "--resume")[0] == 0
-    defined = json.loads((tmp_path / "out" / report.SCENARIOS_FILE).read_text())
+    defined = json.loads((tmp_path / "out" / SCENARIOS_FILE).read_text())
     assert set(defined) == {"paper-3r2o[max_steps=8]", "crossing"}
     assert defined["paper-3r2o[max_steps=8]"]["max_steps"] == 8
     assert len(read_rows(tmp_path / "out")) == 4
@@ -141,7 +142,7 @@ def as_an_older_version_named_it(out, scenarios_json=True):
     """Name the scenario of out's episodes by its preset, as riskenv 0.1.0 did."""
     path = out / "episodes.csv"
     path.write_text(path.read_text().replace("paper-3r2o[max_steps=8]", "paper-3r2o"))
-    defined = out / report.SCENARIOS_FILE
+    defined = out / SCENARIOS_FILE
     if scenarios_json:
         fields = json.loads(defined.read_text())["paper-3r2o[max_steps=8]"]
         defined.write_text(json.dumps({"paper-3r2o": {**fields, "name": "paper-3r2o"}}))
@@ -164,14 +165,14 @@ def test_resume_of_a_run_without_scenarios_json_goes_on_and_writes_it(tmp_path):
     assert run_sweep(tmp_path, policy_grid("random", "[3]"))[0] == 0
     as_an_older_version_named_it(tmp_path / "out", scenarios_json=False)
     assert run_sweep(tmp_path, policy_grid("random", "[3, 4]", steps=9), "--resume")[0] == 0
-    assert (tmp_path / "out" / report.SCENARIOS_FILE).is_file()
+    assert (tmp_path / "out" / SCENARIOS_FILE).is_file()
     assert [r["seed"] for r in read_rows(tmp_path / "out")] == ["3", "4"]
 
 
 def test_resume_with_an_unreadable_scenarios_json_exits_2_naming_it(tmp_path, capsys):
     assert run_sweep(tmp_path, policy_grid("random", "[3]"))[0] == 0
-    (tmp_path / "out" / report.SCENARIOS_FILE).write_text("{not json")
+    (tmp_path / "out" / SCENARIOS_FILE).write_text("{not json")
     with pytest.raises(SystemExit) as exit_:
         run_sweep(tmp_path, policy_grid("random", "[3, 4]"), "--resume")
     assert exit_.value.code == 2
-    assert f"{tmp_path / 'out' / report.SCENARIOS_FILE} cannot be read" in capsys.readouterr().err
+    assert f"{tmp_path / 'out' / SCENARIOS_FILE} cannot be read" in capsys.readouterr().err

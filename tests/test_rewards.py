@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from riskenv.rewards import RewardWeights, reward_terms
+from riskenv.envs.rewards import RewardWeights, reward_terms
 
 
 def test_terms_are_weighted_and_per_robot():

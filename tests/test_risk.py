@@ -8,6 +8,7 @@ import pytest
 
 import riskenv
 from controllers.risk import B_OBS, B_RR, kappa, r_rr, r_safe, sigma_max
+from riskenv.checks import check_alpha
 
 
 def rotation(deg: float) -> np.ndarray:
@@ -115,3 +116,13 @@ def test_r_rr_and_the_papers_buffers():
     assert r_rr(0.25) == pytest.approx(0.6, abs=1e-12)
     assert r_rr(riskenv.scenarios.get("paper-3r2o").robot_radius) == pytest.approx(0.6)
     assert r_rr(0.25, buffer=0.0) == pytest.approx(0.5, abs=1e-12)
+
+
+@pytest.mark.parametrize("alpha", [1.5, 0, math.nan, "0.9", None, True, np.float64(2.0)])
+def test_kappa_checks_alpha_by_the_harness_rule(alpha):
+    with pytest.raises(ValueError) as harness:
+        check_alpha(alpha)
+    with pytest.raises(ValueError) as controller:
+        kappa(alpha)
+    assert str(controller.value) == str(harness.value)
+    assert "alpha must" in str(harness.value) and str(alpha) in str(harness.value)

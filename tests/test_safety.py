@@ -43,7 +43,7 @@ def problem(position, goal):
 
 def sampled_path(p0, coast_velocity_, command, samples=9 * 50 + 1):
     """Positions (T, 2) of a disc over one step and the next coast, sampled densely in
-    time from the physics' description (riskenv.world), not from the module's polyline.
+    time from the physics' description (riskenv.sim.world), not from the module's polyline.
     The grid holds every multiple of Δt/n, where the path has its corners."""
     c, d = H * np.asarray(coast_velocity_), DT * np.asarray(command)
     nxt = (N_SUB * np.asarray(command) - coast_velocity_) / (N_SUB - 1)  # velocity after

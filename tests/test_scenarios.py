@@ -8,7 +8,7 @@ import pytest
 
 import riskenv
 from riskenv import scenarios
-from riskenv.placement import check_layout, sample_discs
+from riskenv.scenarios.placement import check_layout, sample_discs
 
 PAPER = ["paper-3r2o", "paper-5r2o", "paper-5r4o"]
 

@@ -3,7 +3,7 @@
 import numpy as np
 
 import riskenv
-from riskenv.sensing import measure
+from riskenv.sim.sensing import measure
 
 
 def test_measure_adds_independent_gaussian_noise():

@@ -7,7 +7,7 @@ from gymnasium.utils.env_checker import check_env as gymnasium_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import riskenv
-from riskenv.single_agent import ENV_ID, SingleRobotNavEnv
+from riskenv.envs.single_agent import ENV_ID, SingleRobotNavEnv
 
 
 def test_it_is_registered_with_gymnasium():

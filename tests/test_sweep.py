@@ -29,10 +29,11 @@ from sweep_policies import (
     sweep_file,
 )
 
-from riskenv.backends import RayBackend, _ray_outcome
-from riskenv.episodes import EpisodeTask, run_episode
+from riskenv.backends.run import RayBackend, _ray_outcome
+from riskenv.episodes.loop import run_episode
+from riskenv.episodes.records import EpisodeTask
 from riskenv.evaluate import main, run
-from riskenv.scenario import Scenario
+from riskenv.scenarios.scenario import Scenario
 from riskenv.sweep import SweepError, parse
 
 
@@ -167,7 +168,7 @@ def test_report_redraws_the_summary_and_figures_from_the_files(one_process, tmp_
 
 
 def unhashed(name):
-    """A file name without the hashes that make it unique (riskenv.results.slug)."""
+    """A file name without the hashes that make it unique (riskenv.results.table.slug)."""
     return re.sub(r"-[0-9a-f]{8}(\.\w+)$", r"\1", re.sub(r"~[0-9a-f]{8}", "~", name))
 
 
@@ -339,7 +340,7 @@ def test_the_ray_backend_starts_and_stops_ray_only_when_it_must(
 ):
     fake = FakeRay(initialised)
     monkeypatch.setitem(sys.modules, "ray", fake)
-    monkeypatch.setattr("riskenv.backends.check_reachable", lambda address: None)  # no head
+    monkeypatch.setattr("riskenv.backends.run.check_reachable", lambda address: None)  # no head
     scenario = Scenario(n_robots=1, n_obstacles=0, max_steps=3)
     tasks = [EpisodeTask("random", None, scenario, seed) for seed in (7, 8)]
     found = {}

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from conftest import make_world
 
-from riskenv.world import COLLISION_SLOP
+from riskenv.sim.world import COLLISION_SLOP
 
 STILL = np.zeros((2, 2))
 NONE = np.zeros((0, 2))

@@ -8,7 +8,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from riskenv import scenarios
+from riskenv.scenarios import presets as scenarios
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -80,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from baselines.ppo.shaping import Shaping
     from baselines.ppo.training import InitError, TrainConfig, train
-    from riskenv.report import check_directory
+    from riskenv.results.lock import check_directory
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():

@@ -31,7 +31,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
 from baselines.ppo.features import FeatureConfig
-from riskenv.results import atomic_write, to_json
+from riskenv.results.files import atomic_write, to_json
 
 FORMAT = "riskenv-ppo/1"
 MODEL, META, NORMALIZER, CURVE = "model.zip", "checkpoint.json", "vecnormalize.pkl", "curve.csv"

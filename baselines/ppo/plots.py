@@ -8,7 +8,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from baselines.ppo.checkpoint import read_curve
-from riskenv.results import atomic_write
+from riskenv.results.files import atomic_write
 
 
 def plot_curve(curve_csv: str | Path, png: str | Path) -> Path:

@@ -9,18 +9,16 @@ SB3's ``DummyVecEnv`` handles these envs the standard way (seeds ``seed + i``,
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import gymnasium
 import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor
 
+from baselines.ppo.config import TrainConfig
 from baselines.ppo.features import FeatureConfig, FeatureEncoder
 from riskenv import RewardWeights
-from riskenv.single_agent import ENV_ID, SingleRobotNavEnv
-
-if TYPE_CHECKING:
-    from baselines.ppo.training import TrainConfig
+from riskenv.envs.single_agent import ENV_ID, SingleRobotNavEnv
 
 
 class FeatureObservation(gymnasium.Wrapper):

@@ -16,7 +16,7 @@ from __future__ import annotations
 import csv
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -28,114 +28,16 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from baselines.ppo import checkpoint as checkpoints
-from baselines.ppo.features import FeatureConfig
-from baselines.ppo.shaping import Shaping
+from baselines.ppo.config import TrainConfig
 from baselines.ppo.vec_env import RobotSlotsVecEnv, SlotMonitor
-from riskenv import RewardWeights, evaluate, registry, scenarios
-from riskenv.checks import is_integer, is_number
-from riskenv.episodes import EpisodeRecord
-from riskenv.results import atomic_write
+from riskenv import RewardWeights
+from riskenv.episodes.records import EpisodeRecord
+from riskenv.evaluate import evaluation as evaluate
+from riskenv.results.files import atomic_write
+from riskenv.scenarios import presets as scenarios
 
 POLICY = "baselines.ppo.policy:PPOPolicy"  # by path: no entry point needed to train
 EVAL_SEED = 1_000_000  # validation seeds: far from the harness's 7 … 106
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Settings of a training run; a checkpoint stores them all. The defaults are the
-    shipped checkpoint's first stage, but for its seed (1); its second stage
-    fine-tunes that with ``init`` (the README gives both commands).
-
-    scenarios: scenario names to train on; ``copies`` copies of each run side by side.
-    eval_scenario: where the periodic evaluation runs (``None``: the first scenario).
-    timesteps: total robot-steps (SB3's ``total_timesteps``; one per slot and step).
-    seed: seeds PPO (torch, numpy) and, through ``VecEnv.seed``, every copy's stream.
-    n_steps, batch_size, n_epochs, learning_rate, gamma, gae_lambda, clip_range,
-    ent_coef, log_std_init, net_arch: PPO's hyperparameters (n_steps per slot;
-        batch_size at most the rollout, n_steps × slots, and capped to it).
-    anneal: decay the learning rate linearly to 0 over the run (else constant).
-    normalize: ``VecNormalize`` the observations (statistics saved, loaded frozen).
-    scale_reward: divide rewards by the running std of the discounted return
-        (``VecNormalize``'s reward scaling; a collision costs 10 per step while the
-        whole run to the goal earns about 18, and unscaled returns swamp the critic).
-        Acting does not need it, so nothing is saved.
-    collision_weight: the reward per step of contact while training (the
-        environment's default is −10). Success needs every robot free of contact, but
-        at −10 a robot that hurries and collides one time in ten earns more than one
-        that takes its time, so training may raise the price.
-    shaping: the training-only proximity term (:mod:`baselines.ppo.shaping`).
-    eval_every / eval_episodes: steps between evaluations, episodes per evaluation.
-    single_agent: train on ``riskenv/SingleRobotNav-v0`` (one ego robot, the others
-        driven by ``others``, a registered policy) instead of every robot at once;
-        ``others`` is unused otherwise.
-    init: a checkpoint directory whose network (and observation statistics) start the
-        run instead of random weights, to fine-tune it; ``None``: from scratch. Its
-        features, ``net_arch`` and ``normalize`` must match; the new checkpoint stores
-        how the old one was trained.
-    """
-
-    scenarios: tuple[str, ...] = ("paper-3r2o",)
-    eval_scenario: str | None = None
-    timesteps: int = 6_000_000
-    seed: int = 0
-    copies: int = 12
-    n_steps: int = 128
-    batch_size: int = 1152
-    n_epochs: int = 10
-    learning_rate: float = 3e-4
-    anneal: bool = True
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    clip_range: float = 0.2
-    ent_coef: float = 0.0
-    log_std_init: float = -0.5
-    net_arch: tuple[int, ...] = (128, 128)
-    normalize: bool = False
-    scale_reward: bool = True
-    collision_weight: float = -10.0
-    shaping: Shaping = field(default_factory=Shaping)
-    eval_every: int = 250_000
-    eval_episodes: int = 100
-    single_agent: bool = False
-    others: str = "rvo"
-    features: FeatureConfig = field(default_factory=FeatureConfig)
-    init: str | None = None
-
-    def __post_init__(self) -> None:
-        names = (self.scenarios,) if isinstance(self.scenarios, str) else tuple(self.scenarios)
-        if not names:
-            raise ValueError("give at least one scenario to train on")
-        every = (*names, *([self.eval_scenario] if self.eval_scenario else []))
-        v_max = {name: scenarios.get(name).v_max for name in every}  # "unknown scenario …"
-        if len(set(v_max.values())) > 1:
-            raise ValueError(f"every scenario must share one v_max (one action box), got {v_max}")
-        registry.load(self.others)  # "unknown policy 'x'; known policies: …"
-        if not (is_number(self.collision_weight) and self.collision_weight <= 0):
-            raise ValueError(
-                f"collision_weight must be a number <= 0, got {self.collision_weight!r}"
-            )
-        object.__setattr__(self, "scenarios", names)
-        object.__setattr__(self, "net_arch", tuple(self.net_arch))
-        for key in ("timesteps", "copies", "n_steps", "batch_size", "n_epochs", "eval_every",
-                    "eval_episodes"):  # fmt: skip
-            value = getattr(self, key)
-            if not (is_integer(value) and value >= 1):
-                raise ValueError(f"{key} must be an integer >= 1, got {value!r}")
-        if not (is_integer(self.seed) and self.seed >= 0):
-            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
-        for key in ("learning_rate", "gamma", "gae_lambda", "clip_range"):
-            value = getattr(self, key)
-            if not (is_number(value) and 0 < value <= 1):
-                raise ValueError(f"{key} must be a number in (0, 1], got {value!r}")
-        if not all(is_integer(n) and n >= 1 for n in self.net_arch) or not self.net_arch:
-            raise ValueError(f"net_arch must be layer widths >= 1, got {self.net_arch!r}")
-        if self.init is not None:
-            object.__setattr__(self, "init", str(self.init))
-
-    @property
-    def evaluated_on(self) -> str:
-        """The scenario of the periodic evaluation."""
-        return self.eval_scenario or self.scenarios[0]
 
 
 @dataclass(frozen=True)

@@ -46,7 +46,7 @@ def cli_cases() -> list[Case]:
                 ":",
                 "a:",
                 ":b",
-                "riskenv.scenario:Scenario",
+                "riskenv.scenarios.scenario:Scenario",
                 "math:pi",
                 "fault_policies:not_a_policy",
                 "os:system",

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from riskenv import cli
+from riskenv.evaluate import cli
 
 ROOT = Path(__file__).resolve().parents[2]
 SHORT = ["--max-steps", "3", "--quiet"]

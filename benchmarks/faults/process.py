@@ -125,7 +125,7 @@ def _ray_signal_case(sig: int, code: int) -> Callable[[Path], Outcome]:
     def action(tmp: Path) -> Outcome:
         if importlib.util.find_spec("ray") is None:
             return Outcome(False, "ray is not installed")
-        from riskenv.reaper import descendants, start_time
+        from riskenv.backends.reaper import descendants, start_time
 
         log, sweep = tmp / "pids", tmp / "hang.toml"
         sweep.write_text(RAY_SWEEP.format(log=log))

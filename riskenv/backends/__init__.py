@@ -1,0 +1,1 @@
+"""Where episodes run: in this process, a pool of worker processes, or Ray tasks."""

@@ -1,0 +1,148 @@
+"""The per-agent observation vector: its layout, an encoder and a decoder.
+
+Robot ``i`` observes one flat float32 vector, world frame, metres and m/s::
+
+    [0:2]            own position p_i
+    [2:4]            own velocity (displacement over the last Δt, divided by Δt;
+                     zero once the robot is parked)
+    [4:6]            own goal g_i
+    [6:6+2M]         measurement z_ij of each obstacle j = 0 … M-1, (x, y) each
+    [6+2M:6+2M+4(N-1)]  each other robot k ≠ i in increasing index: (x, y, vx, vy)
+
+Controllers use :meth:`ObservationLayout.decode` and never index raw offsets. The
+vector holds no obstacle ground truth. Bounds and their (practically never active)
+clipping: see :class:`ObservationLayout`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from typing import TYPE_CHECKING
+
+import numpy as np
+from gymnasium import spaces
+
+if TYPE_CHECKING:
+    from riskenv.scenarios.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class Observation:
+    """A decoded observation; arrays are views of the vector (leading batch dims kept)."""
+
+    position: np.ndarray  # (..., 2)
+    velocity: np.ndarray  # (..., 2)
+    goal: np.ndarray  # (..., 2)
+    obstacle_measurements: np.ndarray  # (..., M, 2)
+    other_positions: np.ndarray  # (..., N-1, 2)
+    other_velocities: np.ndarray  # (..., N-1, 2)
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """Offsets and bounds of the observation of a world with ``n_robots`` and ``n_obstacles``.
+
+    Bounds: positions and goals lie in the walls' rectangle ``[0, w] x [0, h]``;
+    velocities in ``±velocity_bound``; measurements in the rectangle grown by
+    ``measurement_margin`` on every side. :meth:`encode` clips into these bounds, which
+    only matters in cases that do not occur in practice: a measurement beyond 10 σ_meas
+    (probability about 1e-23 per sample) or a physics glitch flinging a disc faster
+    than twice the largest closing speed.
+    """
+
+    n_robots: int
+    n_obstacles: int
+    workspace: tuple[float, float] | None = None  # None: positions unbounded
+    velocity_bound: float = math.inf
+    measurement_margin: float = math.inf
+
+    @classmethod
+    def for_scenario(cls, scenario: Scenario) -> ObservationLayout:
+        """The layout of ``scenario``'s observations, with its bounds."""
+        return cls(
+            scenario.n_robots,
+            scenario.n_obstacles,
+            scenario.workspace,
+            velocity_bound=2.0 * scenario.max_relative_speed,
+            measurement_margin=10.0 * scenario.sigma_meas,
+        )
+
+    @property
+    def size(self) -> int:
+        """Length of the vector: 6 + 2M + 4(N-1)."""
+        return 6 + 2 * self.n_obstacles + 4 * (self.n_robots - 1)
+
+    @cached_property
+    def _others(self) -> np.ndarray:
+        """(N, N-1): for robot i, the other robots in increasing index."""
+        n = self.n_robots
+        others = [[k for k in range(n) if k != i] for i in range(n)]
+        return np.array(others, dtype=int).reshape(n, n - 1)
+
+    @cached_property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) float32 vectors of the observation box."""
+        v, g = self.velocity_bound, self.measurement_margin
+        if self.workspace is None:
+            w = h = math.inf
+            pos_lo, pos_hi = [-w, -h], [w, h]
+        else:
+            w, h = self.workspace
+            pos_lo, pos_hi = [0.0, 0.0], [w, h]
+        vel_lo, vel_hi = [-v, -v], [v, v]
+        low = pos_lo + vel_lo + pos_lo + [-g, -g] * self.n_obstacles
+        high = pos_hi + vel_hi + pos_hi + [w + g, h + g] * self.n_obstacles
+        low += (pos_lo + vel_lo) * (self.n_robots - 1)
+        high += (pos_hi + vel_hi) * (self.n_robots - 1)
+        return np.array(low, dtype=np.float32), np.array(high, dtype=np.float32)
+
+    def space(self) -> spaces.Box:
+        """The observation ``Box`` (a new object each call)."""
+        low, high = self.bounds
+        return spaces.Box(low, high, dtype=np.float32)
+
+    def encode(
+        self,
+        positions: np.ndarray,
+        velocities: np.ndarray,
+        goals: np.ndarray,
+        measurements: np.ndarray,
+    ) -> np.ndarray:
+        """Every robot's observation at once: (N, size) float32.
+
+        ``positions``, ``velocities``, ``goals``: (N, 2); ``measurements``: (N, M, 2).
+        """
+        n, m = self.n_robots, self.n_obstacles
+        others = np.concatenate([positions[self._others], velocities[self._others]], axis=2)
+        parts = [
+            positions,
+            velocities,
+            goals,
+            measurements.reshape(n, 2 * m),
+            others.reshape(n, -1),
+        ]
+        vectors = np.concatenate(parts, axis=1).astype(np.float32)
+        return np.clip(vectors, *self.bounds, out=vectors)
+
+    def decode(self, obs: np.ndarray) -> Observation:
+        """Split an observation (``(size,)`` or ``(..., size)``) into named arrays."""
+        obs = np.asarray(obs)
+        if obs.shape[-1:] != (self.size,):
+            raise ValueError(
+                f"observation must end in length {self.size} for {self.n_robots} robots and "
+                f"{self.n_obstacles} obstacles, got shape {obs.shape}"
+            )
+        lead = obs.shape[:-1]
+        m2 = 6 + 2 * self.n_obstacles
+        meas = obs[..., 6:m2].reshape(*lead, self.n_obstacles, 2)
+        others = obs[..., m2:].reshape(*lead, self.n_robots - 1, 4)
+        return Observation(
+            position=obs[..., 0:2],
+            velocity=obs[..., 2:4],
+            goal=obs[..., 4:6],
+            obstacle_measurements=meas,
+            other_positions=others[..., 0:2],
+            other_velocities=others[..., 2:4],
+        )

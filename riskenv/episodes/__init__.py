@@ -1,0 +1,2 @@
+"""One evaluation episode: its task and record, the closed loop, the metric columns,
+and its video."""

@@ -1,0 +1,7 @@
+"""The evaluation harness: :func:`run` and its command line, ``python -m riskenv.evaluate``
+(:mod:`riskenv.evaluate.evaluation`, :mod:`riskenv.evaluate.cli`)."""
+
+from riskenv.evaluate.cli import main
+from riskenv.evaluate.evaluation import GRID_FIELDS, Evaluation, check_alpha, evaluate, execute, run
+
+__all__ = ["GRID_FIELDS", "Evaluation", "check_alpha", "evaluate", "execute", "main", "run"]

@@ -1,0 +1,123 @@
+"""What each row of a results directory was made with, beside ``episodes.csv``:
+``scenarios.json`` and ``policies.json``, written by a run and compared by
+``--resume``, which refuses a row defined otherwise, naming the key."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+from riskenv.results.dataset import DatasetError, read_episode_rows
+from riskenv.results.files import to_json, write_json
+from riskenv.sweep.grid import Sweep, scenario_fields
+
+SCENARIOS_FILE = "scenarios.json"
+"""Beside episodes.csv: the definition of every scenario its episodes ran in."""
+POLICIES_FILE = "policies.json"
+"""Beside episodes.csv: every policy row's policy and resolved options."""
+
+
+def _earlier(path: Path) -> dict[str, Any]:
+    """The JSON object of ``path``; :class:`DatasetError` if it is not one."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        raise DatasetError(
+            f"{path} cannot be read: {err}; remove it to resume without the check, or start "
+            "afresh (--overwrite, or another --out)"
+        ) from None
+    if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
+        raise DatasetError(f"{path} is not an object of definitions; remove it or start afresh")
+    return data
+
+
+def flat(fields: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``fields`` with nested dicts as dotted keys: ``{"options": {"h": 8}}`` →
+    ``{"options.h": 8}``."""
+    out: dict[str, Any] = {}
+    for key, value in fields.items():
+        if isinstance(value, dict) and value:
+            out.update(flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def record_definitions(
+    path: Path,
+    defined: dict[str, Any],
+    what: str,
+    resume: bool = False,
+    ignore: tuple[str, ...] = (),
+    shared_keys_only: bool = False,
+) -> None:
+    """Write ``defined`` ({row name: fields}) to the JSON file ``path``; with ``resume``,
+    first refuse (:class:`DatasetError`, naming each differing key, nested ones dotted)
+    a ``what`` (``"scenario"``, ``"policy row"``) that the file defines otherwise, since
+    its episodes would mix with ones made otherwise. Keys in ``ignore`` may differ; with
+    ``shared_keys_only``, so may a key that one side lacks (a field added since). The
+    file's other rows are kept. A resumed directory without the file (an older run) is
+    taken as it is."""
+    now = json.loads(json.dumps(to_json(defined)))  # tuples as lists, as read back
+    earlier = _earlier(path) if resume and path.is_file() else {}
+    for name in sorted(now.keys() & earlier.keys()):
+        old, new = flat(earlier[name]), flat(now[name])
+        keys = [k for k in dict.fromkeys([*old, *new]) if k not in ignore]
+        if shared_keys_only:
+            keys = [k for k in keys if k in old and k in new]
+        changed = [k for k in keys if old.get(k) != new.get(k)]
+        if changed:
+            diff = ", ".join(f"{k}={old.get(k)!r} there, {new.get(k)!r} now" for k in changed)
+            raise DatasetError(
+                f"{path.parent / 'episodes.csv'} holds episodes of {what} {name!r} with "
+                f"other settings ({diff}): resume with the same settings, or start afresh "
+                "(--overwrite, or another --out)"
+            )
+    write_json(path, {**earlier, **now})
+
+
+def recorded_names(directory: Path, grid: Sweep) -> Sweep:
+    """``grid`` with each overridden scenario named as an older run in ``directory``
+    named it, so that the directory resumes: before scenarios were named by their
+    overrides, ``paper-3r2o`` with ``max_steps=8`` was ``paper-3r2o``. A scenario keeps
+    its base name when ``scenarios.json`` records that name with the same settings, or
+    (a run older still) when there is no such file and ``episodes.csv`` holds episodes
+    of that name."""
+    path = directory / SCENARIOS_FILE
+    try:
+        earlier = json.loads(path.read_text()) if path.is_file() else None
+    except (OSError, ValueError) as err:
+        raise DatasetError(f"{path} cannot be read: {err}") from None
+    if earlier is None:
+        log = directory / "episodes.csv"
+        rows = read_episode_rows(log) if log.is_file() and log.stat().st_size else []
+        held = {row["scenario"] for row in rows}
+    named = []
+    for sc in grid.scenarios:
+        base = sc.name.partition("[")[0]
+        if base != sc.name and (earlier is None or sc.name not in earlier):
+            now = json.loads(json.dumps(to_json(scenario_fields(sc))))
+            if earlier is None:
+                same = base in held
+            else:
+                same = base in earlier and all(
+                    earlier[base].get(k) == v for k, v in now.items() if k not in ("name", "seed")
+                )
+            sc = dataclasses.replace(sc, name=base) if same else sc
+        named.append(sc)
+    return dataclasses.replace(grid, scenarios=tuple(named))
+
+
+def record_scenarios(directory: Path, defined: dict[str, Any], resume: bool = False) -> None:
+    """``directory/scenarios.json`` of ``defined`` ({name: scenario fields}), checked on
+    ``resume`` (:func:`record_definitions`; a scenario's default ``seed`` may differ:
+    each episode's seed is in its key)."""
+    record_definitions(directory / SCENARIOS_FILE, defined, "scenario", resume, ("seed",), True)
+
+
+def record_policies(directory: Path, defined: dict[str, Any], resume: bool = False) -> None:
+    """``directory/policies.json`` of ``defined`` ({row name: {"policy", "options"}}),
+    checked on ``resume`` (:func:`record_definitions`)."""
+    record_definitions(directory / POLICIES_FILE, defined, "policy row", resume)

@@ -1,0 +1,92 @@
+"""One writer per results directory: an advisory lock on ``DIR/.lock``
+(:func:`locked`), and the check that a directory can be written at all
+(:func:`check_directory`)."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: no lock
+    fcntl = None  # type: ignore[assignment]
+
+from riskenv.results.dataset import DatasetError
+
+
+class DirectoryLocked(DatasetError):
+    """Another run holds the results directory."""
+
+
+LOCK_FILE = ".lock"
+"""In a results directory: the file a run holds an exclusive ``flock`` on."""
+_HELD: dict[str, list[int]] = {}  # realpath -> [fd, depth], for this process's own locks
+
+
+def check_directory(directory: str | os.PathLike[str], flag: str = "--out") -> Path:
+    """``directory``, created if need be and proven writable by writing and removing a
+    small file in it (``os.access`` says yes to root on a read-only filesystem);
+    ``ValueError`` naming ``flag``, the path and the system's reason otherwise."""
+    path = Path(directory)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".write-probe-")
+        try:
+            os.write(fd, b"riskenv")
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+            os.unlink(probe)
+    except OSError as err:
+        raise ValueError(
+            f"{flag} {str(directory)!r} cannot be used as a directory: {err.strerror or err}"
+        ) from None
+    return path
+
+
+@contextlib.contextmanager
+def locked(directory: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold ``directory``'s lock (an advisory ``fcntl.flock`` on ``DIR/.lock``, which
+    notes the holder's PID) for the block: one run writes a results directory at a
+    time. Another holder, in any process, raises :class:`DirectoryLocked` at once,
+    naming its PID. Re-entrant in this process; released when the block ends or the
+    process dies. Without ``fcntl`` (not POSIX) there is no lock."""
+    path = Path(directory)
+    key = os.path.realpath(path)
+    if key in _HELD or fcntl is None:
+        _HELD.setdefault(key, [-1, 0])[1] += 1
+        try:
+            yield
+        finally:
+            _HELD[key][1] -= 1
+            if _HELD[key][1] == 0 and _HELD[key][0] < 0:
+                del _HELD[key]
+        return
+    fd = _take_lock(path)
+    _HELD[key] = [fd, 1]
+    try:
+        yield
+    finally:
+        del _HELD[key]
+        os.close(fd)  # releases the flock
+
+
+def _take_lock(path: Path) -> int:
+    path.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "unknown"
+        os.close(fd)
+        raise DirectoryLocked(
+            f"{path} is in use by another run (PID {holder}); wait for it to finish, "
+            "or use another --out"
+        ) from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    return fd

@@ -1,0 +1,125 @@
+"""One episode of the world, with no RL API: physics, obstacle motion, sensing, goals.
+
+:class:`Simulation` is what the PettingZoo adapter (and any other front end, e.g. a
+harness that does not want dicts) drives: ``reset(layout, seeds)`` then
+``step(commands)`` with an (N, 2) array of velocity commands. It owns the pymunk
+:class:`~riskenv.sim.world.World`, the hidden obstacle motion, every robot's noisy
+measurements, arrival and parking, and feeds the ground-truth
+:class:`~riskenv.sim.metrics.EpisodeRecorder`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from riskenv.scenarios.placement import Layout
+from riskenv.scenarios.scenario import Scenario
+from riskenv.sim.metrics import EpisodeRecorder
+from riskenv.sim.obstacles import obstacle_motion
+from riskenv.sim.render import Frame
+from riskenv.sim.sensing import measure
+from riskenv.sim.world import CollisionEvent, World
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one Δt changed, per robot ``(N, …)``: arrivals, contacts and distances."""
+
+    arrived: np.ndarray  # (N,) bool: reached the goal in this step (and is now parked)
+    touched: np.ndarray  # (N,) bool: touched anything during this step
+    distance_before: np.ndarray  # (N,) m to the goal before the step
+    distance: np.ndarray  # (N,) m to the goal after it
+    events: list[CollisionEvent]
+
+
+class Simulation:
+    """The scenario's world for one episode at a time; all state is ground truth."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.recorder = EpisodeRecorder(scenario.dt)
+        self.world: World | None = None
+
+    def close(self) -> None:
+        """Release the physics of the last episode, if any (:meth:`World.close`): its
+        state and metrics can still be read, but it cannot step until ``reset``."""
+        if self.world is not None:
+            self.world.close()
+
+    def reset(
+        self, layout: Layout, motion: np.random.Generator, sensing: np.random.Generator
+    ) -> None:
+        """Start from ``layout``; ``motion`` drives obstacle noise, ``sensing`` measurements."""
+        sc = self.scenario
+        self._motion, self._sensing = motion, sensing
+        self.close()  # the last episode's space, released
+        self.world = World(
+            sc.workspace, sc.robot_radius, sc.obstacle_radius, layout.starts,
+            layout.obstacle_positions, sc.dt, sc.physics_substeps,
+            max_speed_change=sc.max_relative_speed,
+        )  # fmt: skip
+        self.goals = np.array(layout.goals, dtype=float)
+        self._obstacle_velocities = np.array(layout.obstacle_velocities, dtype=float)
+        self.positions = self.world.robot_positions()
+        self.velocities = np.zeros_like(self.positions)
+        self.distance = np.hypot(*(self.positions - self.goals).T)
+        self.active = np.ones(sc.n_robots, dtype=bool)
+        truth = self.world.obstacle_positions()
+        self.measurements = measure(truth, sc.n_robots, sc.sigma_meas, self._sensing)
+        self.recorder.reset(self.positions, truth, self.goals)
+
+    @property
+    def obstacle_velocities(self) -> np.ndarray:
+        """(M, 2) the obstacles' true velocities this step (m/s), from their motion model."""
+        return self._obstacle_velocities.copy()
+
+    @property
+    def steps(self) -> int:
+        """Control steps since reset."""
+        return self.world.steps
+
+    def step(self, commands: np.ndarray) -> StepResult:
+        """Advance Δt with (N, 2) velocity commands (m/s, already in the box).
+
+        Commands of robots that have arrived are ignored; a robot that arrives is parked.
+        """
+        sc, world = self.scenario, self.world
+        motion = obstacle_motion(
+            self._obstacle_velocities, world.obstacle_positions(), self._motion,
+            noise_std=sc.obstacle_velocity_noise, max_speed=sc.obstacle_max_speed,
+            radius=sc.obstacle_radius, workspace=sc.workspace, dt=sc.dt,
+        )  # fmt: skip
+        self._obstacle_velocities = motion.velocities
+        events = world.step(commands, self._obstacle_velocities)
+        manoeuvres = motion.manoeuvres | world.obstacle_contacts()
+        positions = world.robot_positions()
+        self.velocities = (positions - self.positions) / sc.dt
+        self.positions = positions
+        before, self.distance = self.distance, np.hypot(*(positions - self.goals).T)
+        arrived = self.active & (self.distance <= sc.goal_tolerance)
+        for i in np.flatnonzero(arrived):
+            world.park(int(i))
+        self.active &= ~arrived
+        self.velocities[~self.active] = 0.0  # a parked robot is a still disc from now on
+        truth = world.obstacle_positions()
+        self.measurements = measure(truth, sc.n_robots, sc.sigma_meas, self._sensing)
+        self.recorder.record(positions, truth, arrived, events, manoeuvres)
+        return StepResult(arrived, world.touched(), before, self.distance.copy(), events)
+
+    def frame(self, overlays: tuple = ()) -> Frame:
+        """A snapshot for the renderer."""
+        sc = self.scenario
+        return Frame(
+            workspace=sc.workspace,
+            robot_radius=sc.robot_radius,
+            obstacle_radius=sc.obstacle_radius,
+            robots=self.positions,
+            goals=self.goals,
+            parked=~self.active,
+            obstacles=self.world.obstacle_positions(),
+            measurements=self.measurements,
+            time=self.world.time,
+            overlays=overlays,
+        )

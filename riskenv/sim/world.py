@@ -1,0 +1,301 @@
+"""The physical world: robot and obstacle discs in a walled rectangle, on pymunk 7.
+
+No RL here: the world takes velocity commands, advances Δt in sub-steps and reports
+contacts. Each disc is a dynamic body dragged by a kinematic *control body* through a
+:class:`pymunk.PivotJoint` with ``max_bias = 0`` (it matches velocities, never
+positions) and a finite ``max_force``, so contacts always win: a disc commanded into a
+wall or another disc stops at it instead of sinking in (pymunk's "top-down friction"
+pattern). Nothing sets a body's velocity directly.
+
+Chipmunk integrates positions before it solves velocities, so in the first sub-step of
+a step a disc still coasts at the velocity it had. The control body therefore tracks
+``(n·u − v_coast) / (n − 1)`` for the other n − 1 sub-steps, which makes the
+displacement over Δt exactly Δt·u for a disc that touches nothing: the single
+integrator p_{k+1} = p_k + Δt·u_k of paper eq. 1. Within the step the disc may move up
+to n/(n−2) times faster than commanded; ``Scenario`` checks sub-steps against that.
+
+A contact is detected once two discs overlap, so it begins with at most one sub-step
+of closing motion as overlap (closing speed · Δt/n); pymunk then pushes the discs
+apart, and discs pressed together stay within ``COLLISION_SLOP`` of touching.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+
+from riskenv.sim.obstacles import OBSTACLE_CONTACT, ROBOT_CONTACT
+
+ROBOT, OBSTACLE, WALL = 1, 2, 3
+_KINDS = {ROBOT: "robot", OBSTACLE: "obstacle", WALL: "wall"}
+
+COLLISION_SLOP = 1e-3
+"""Overlap (m) pymunk tolerates before it pushes discs apart."""
+
+FORCE_MARGIN = 2.0
+
+COLLISION_BIAS = 0.5**60
+"""Fraction of an overlap left after 1 s of pymunk's correction (its default is
+0.9**60; ours removes overlaps about five times faster, so discs pressed together by
+their commands stay within a few centimetres of touching)."""
+
+
+@dataclass(frozen=True)
+class CollisionEvent:
+    """A robot began touching something: at ``time`` (s), at ``distance`` (m).
+
+    ``distance`` is the true centre distance for two discs, or the centre-to-wall
+    distance for a wall, at the physics sub-step the contact began. A contact that
+    flickers (separates and touches again) counts once: a pair collides anew only
+    after it has been apart for a whole control step. A parked robot is scenery: a
+    driving robot that hits it collides, an obstacle that runs into it does not.
+    """
+
+    time: float
+    robot: int
+    other_kind: str  # "robot" | "obstacle" | "wall"
+    other: int  # index of the other robot or obstacle; -1 for a wall
+    distance: float
+
+    @property
+    def pair(self) -> tuple[str, str]:
+        """The two parties, e.g. ``("robot_0", "obstacle_1")`` or ``("robot_2", "wall")``."""
+        other = "wall" if self.other_kind == "wall" else f"{self.other_kind}_{self.other}"
+        return f"robot_{self.robot}", other
+
+
+class World:
+    """Discs of robots and obstacles in the rectangle ``[0, width] x [0, height]``.
+
+    Args:
+        workspace: (width, height) in m.
+        robot_radius, obstacle_radius: disc radii in m.
+        robot_positions: (n, 2) start centres; obstacle_positions: (m, 2).
+        dt: control interval in s; substeps: physics sub-steps per ``dt``.
+        max_speed_change: largest velocity change (m/s) a control joint must impose in
+            one sub-step; the joint's force is sized to reach it with a margin.
+    """
+
+    def __init__(
+        self,
+        workspace: tuple[float, float],
+        robot_radius: float,
+        obstacle_radius: float,
+        robot_positions: np.ndarray,
+        obstacle_positions: np.ndarray,
+        dt: float,
+        substeps: int,
+        max_speed_change: float,
+    ) -> None:
+        self.dt, self.substeps = float(dt), int(substeps)
+        self.steps = 0
+        self._space = pymunk.Space()
+        self._space.collision_slop = COLLISION_SLOP
+        self._space.collision_bias = COLLISION_BIAS
+        self._labels: dict[pymunk.Shape, tuple[int, int]] = {}
+        self._space.on_collision(None, None, begin=self._begin, separate=self._separate)
+        self._walls = self._add_walls(*workspace)
+        force = FORCE_MARGIN * max_speed_change / (self.dt / self.substeps)  # mass 1 kg
+        robots = [
+            self._add_disc(p, robot_radius, ROBOT, i, force) for i, p in enumerate(robot_positions)
+        ]
+        obstacles = [
+            self._add_disc(p, obstacle_radius, OBSTACLE, j, force)
+            for j, p in enumerate(obstacle_positions)
+        ]
+        self._bodies = [d[0] for d in robots + obstacles]
+        self._controls = [d[1] for d in robots + obstacles]
+        self._joints = [d[2] for d in robots + obstacles]
+        self.n_robots, self.n_obstacles = len(robots), len(obstacles)
+        self._contacts = np.zeros(len(self._bodies), dtype=int)  # open contacts per body
+        self._touched = np.zeros(self.n_robots, dtype=bool)
+        self.parked = np.zeros(self.n_robots, dtype=bool)
+        self._events: list[CollisionEvent] = []
+        self._obstacle_contacts = np.zeros(self.n_obstacles, dtype=np.uint8)
+        self._substep = 0
+        # Pairs in contact: open now (with arbiter counts), during this step, during the
+        # last one. A contact is a new collision only if its pair was apart a full step.
+        self._open_pairs: dict[tuple, int] = {}
+        self._step_pairs: set[tuple] = set()
+        self._recent_pairs: set[tuple] = set()
+
+    # ------------------------------------------------------------------ construction
+
+    def close(self) -> None:
+        """Release the pymunk space (idempotent; the world cannot step after it).
+
+        pymunk 7 keeps each collision handler alive through a cffi handle to itself, a
+        cycle the garbage collector cannot see, and the handler holds the space: without
+        this every world would leak its space, bodies and callbacks (about 20 KB an
+        episode; ``benchmarks/bench_soak.py``). The callbacks are disarmed first, so that
+        freeing the space calls no Python."""
+        space = getattr(self, "_space", None)
+        if space is None:
+            return
+        space.on_collision(None, None, begin=pymunk.empty_callback, separate=pymunk.empty_callback)
+        for handler in getattr(space, "_handlers", {}).values():  # pymunk's own, 7.x
+            handler._userData = None
+            handler._space = None
+        getattr(space, "_handlers", {}).clear()
+        self._space = None
+
+    def _add_walls(self, width: float, height: float) -> list[pymunk.Segment]:
+        corners = [(0.0, 0.0), (width, 0.0), (width, height), (0.0, height)]
+        walls = []
+        for a, b in zip(corners, corners[1:] + corners[:1], strict=True):
+            seg = pymunk.Segment(self._space.static_body, a, b, 0.0)
+            seg.collision_type, seg.friction, seg.elasticity = WALL, 0.0, 0.0
+            self._labels[seg] = (WALL, -1)
+            walls.append(seg)
+        self._space.add(*walls)
+        return walls
+
+    def _add_disc(
+        self, position: np.ndarray, radius: float, kind: int, index: int, max_force: float
+    ) -> tuple[pymunk.Body, pymunk.Body, pymunk.PivotJoint]:
+        body = pymunk.Body(1.0, math.inf)  # no rotation: discs only translate
+        body.position = control_position = (float(position[0]), float(position[1]))
+        shape = pymunk.Circle(body, radius)
+        shape.collision_type, shape.friction, shape.elasticity = kind, 0.0, 0.0
+        control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        control.position = control_position
+        joint = pymunk.PivotJoint(control, body, (0.0, 0.0), (0.0, 0.0))
+        joint.max_bias, joint.max_force = 0.0, max_force
+        self._space.add(body, shape, control, joint)
+        self._labels[shape] = (kind, index)  # read back in the collision callbacks
+        return body, control, joint
+
+    # -------------------------------------------------------------------- callbacks
+
+    def _parties(self, arbiter: pymunk.Arbiter) -> list[tuple[int, int]]:
+        return [self._labels[shape] for shape in arbiter.shapes]
+
+    def _body_slot(self, kind: int, index: int) -> int:
+        return index if kind == ROBOT else self.n_robots + index
+
+    def _begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        parties = self._parties(arbiter)
+        for kind, index in parties:
+            if kind != WALL:
+                self._contacts[self._body_slot(kind, index)] += 1
+        pair = tuple(sorted(parties))
+        self._open_pairs[pair] = self._open_pairs.get(pair, 0) + 1
+        new = pair not in self._recent_pairs and pair not in self._step_pairs
+        self._step_pairs.add(pair)
+        if new:
+            self._note_obstacle_contact(pair)
+        robots = [p for p in pair if p[0] == ROBOT]
+        if not robots:
+            return
+        for _, index in robots:
+            self._touched[index] = True
+        if not new:
+            return  # the same contact flickering: one collision, already recorded
+        if all(self.parked[index] for _, index in robots):
+            return  # an obstacle running into a parked robot: scenery, not a collision
+        robot = robots[0]
+        other = robots[1] if len(robots) == 2 else next(p for p in pair if p[0] != ROBOT)
+        a, b = arbiter.shapes
+        if WALL in (a.collision_type, b.collision_type):
+            centre = self._bodies[robot[1]].position
+            wall = a if a.collision_type == WALL else b
+            distance = wall.point_query(centre).distance
+        else:
+            distance = a.body.position.get_distance(b.body.position)
+        time = (self.steps + (self._substep + 1) / self.substeps) * self.dt
+        self._events.append(CollisionEvent(time, robot[1], _KINDS[other[0]], other[1], distance))
+
+    def _note_obstacle_contact(self, pair: tuple) -> None:
+        """Flag each obstacle of a new contact pair: with a robot (parked or not) or with
+        another obstacle (a manoeuvre, :mod:`riskenv.sim.obstacles`); walls never touch
+        obstacles, which reflect before reaching them."""
+        for (kind, index), (other, _) in (pair, pair[::-1]):
+            if kind == OBSTACLE and other != WALL:
+                flag = OBSTACLE_CONTACT if other == OBSTACLE else ROBOT_CONTACT
+                self._obstacle_contacts[index] |= flag
+
+    def _separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        parties = self._parties(arbiter)
+        for kind, index in parties:
+            if kind != WALL:
+                self._contacts[self._body_slot(kind, index)] -= 1
+        pair = tuple(sorted(parties))
+        self._open_pairs[pair] -= 1
+        if not self._open_pairs[pair]:
+            del self._open_pairs[pair]
+
+    # ------------------------------------------------------------------------ state
+
+    @property
+    def time(self) -> float:
+        """Simulated time in s."""
+        return self.steps * self.dt
+
+    def robot_positions(self) -> np.ndarray:
+        """True robot centres, (n, 2) m."""
+        return np.array([b.position for b in self._bodies[: self.n_robots]], dtype=float).reshape(
+            -1, 2
+        )
+
+    def obstacle_positions(self) -> np.ndarray:
+        """True obstacle centres, (m, 2) m."""
+        return np.array([b.position for b in self._bodies[self.n_robots :]], dtype=float).reshape(
+            -1, 2
+        )
+
+    def obstacle_contacts(self) -> np.ndarray:
+        """(m,) bit flags of the contacts each obstacle began during the last step, with
+        a robot (:data:`~riskenv.sim.obstacles.ROBOT_CONTACT`) or another obstacle
+        (:data:`~riskenv.sim.obstacles.OBSTACLE_CONTACT`); a flickering contact counts once,
+        as for robots."""
+        return self._obstacle_contacts.copy()
+
+    def touched(self) -> np.ndarray:
+        """(n,) bool: robots that touched anything during the last step."""
+        return self._touched.copy()
+
+    # ---------------------------------------------------------------------- dynamics
+
+    def park(self, robot: int) -> None:
+        """Freeze ``robot`` where it is: a static disc that others must go around."""
+        if self.parked[robot]:
+            return
+        body = self._bodies[robot]
+        self._space.remove(self._joints[robot], self._controls[robot])
+        body.velocity = (0.0, 0.0)
+        body.body_type = pymunk.Body.STATIC
+        self.parked[robot] = True
+
+    def step(
+        self, robot_velocities: np.ndarray, obstacle_velocities: np.ndarray
+    ) -> list[CollisionEvent]:
+        """Advance Δt with commanded velocities (n, 2) and (m, 2) m/s; return new contacts.
+
+        Commands for parked robots are ignored (parked robots do not move).
+        """
+        if self._space is None:
+            raise RuntimeError("this world was closed (env.close()); call reset() first")
+        commands = np.vstack([robot_velocities, obstacle_velocities])
+        coasting = np.array([b.velocity for b in self._bodies]).reshape(-1, 2)
+        n = self.substeps
+        targets = ((n * commands - coasting) / (n - 1)).tolist()
+        for slot, (control, u) in enumerate(zip(self._controls, targets, strict=True)):
+            if slot < self.n_robots and self.parked[slot]:
+                continue
+            control.velocity = u
+        self._events = []
+        self._obstacle_contacts[:] = 0
+        self._step_pairs = set(self._open_pairs)
+        self._touched = self._contacts[: self.n_robots] > 0
+        self._touched &= ~self.parked
+        h = self.dt / self.substeps
+        for substep in range(self.substeps):
+            self._substep = substep  # read by _begin to time-stamp contacts
+            self._space.step(h)
+        self._touched |= (self._contacts[: self.n_robots] > 0) & ~self.parked
+        self._recent_pairs = self._step_pairs | set(self._open_pairs)
+        self.steps += 1
+        return list(self._events)
