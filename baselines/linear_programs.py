@@ -164,7 +164,7 @@ def linear_program(
     """
     p = np.asarray(points, dtype=float)
     single = p.ndim == 2
-    p = p.reshape(-1, p.shape[-2], 2)
+    p = p.reshape(int(np.prod(p.shape[:-2])), *p.shape[-2:])  # -1 fails with no lines
     d = np.asarray(directions, dtype=float).reshape(p.shape)
     mask = np.ones(p.shape[:2], bool) if valid is None else np.asarray(valid, bool)
     pref = np.asarray(preferred, dtype=float).reshape(-1, 2)

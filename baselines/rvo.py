@@ -24,6 +24,12 @@ observation and runs all robots' half-planes and linear programs vectorised.
 command satisfies the box (a final clip only guards rounding). The price: diagonal
 speed is v_max, not √2·v_max.
 
+**Two implementations.** ``implementation="compiled"`` (the default) runs steps 2–4
+for all robots in one numba call (:func:`baselines.orca_compiled.rvo_step`);
+``"reference"`` runs them with the numpy half-planes of :mod:`baselines.half_planes`
+and the k-d tree of :mod:`baselines.orca`. Both do the same arithmetic in the same
+order and give the same commands (``tests/test_orca_compiled.py``).
+
 **Symmetry breaking.** Perfectly symmetric swaps deadlock ORCA (RVO2 too). As RVO2's
 examples do, each robot's preferred velocity gets, every cycle, a perturbation of
 uniformly random direction and uniformly random length in [0, ``perturbation``) m/s,
@@ -52,11 +58,15 @@ from baselines.half_planes import (
 )
 from baselines.linear_programs import linear_program
 from baselines.orca import neighbors
+from baselines.orca_compiled import rvo_step
 from controllers.belief import BeliefConfig, ObstacleBelief, belief_config
 from controllers.risk import kappa
 from riskenv import Circle
 from riskenv.checks import is_integer, is_number
 from riskenv.policy import configure
+
+IMPLEMENTATIONS = ("compiled", "reference")
+"""The ORCA policy's implementations of one step (the same commands)."""
 
 
 @dataclass(frozen=True)
@@ -84,6 +94,8 @@ class ORCAConfig:
         slowdown_distance: inside this distance (m) of the goal the preferred speed
             falls linearly to zero.
         belief: the Kalman filters' noise choices (shared with the MPC).
+        implementation: one of ``IMPLEMENTATIONS``: ``"compiled"``, the whole step in
+            one numba call, or ``"reference"``, the numpy half-planes and k-d tree.
     """
 
     neighbor_dist: float = 5.0
@@ -95,8 +107,13 @@ class ORCAConfig:
     buffer: float = 0.05
     slowdown_distance: float = 1.0
     belief: BeliefConfig = field(default_factory=BeliefConfig)
+    implementation: str = "compiled"
 
     def __post_init__(self) -> None:
+        if self.implementation not in IMPLEMENTATIONS:
+            raise ValueError(
+                f"ORCA implementation must be one of {IMPLEMENTATIONS}, got {self.implementation!r}"
+            )
         if self.alpha is not None:
             kappa(self.alpha)  # raises "alpha must lie in (0, 1), got …"
         value = self.max_neighbors
@@ -130,6 +147,14 @@ def _warm_up() -> None:
     """Load (or compile) the numba linear programs once per process, before any ``act``
     is timed, so that the first cycle's time is ORCA's and not the loader's."""
     linear_program(np.zeros((1, 2)), np.array([[1.0, 0.0]]), np.zeros(2), 1.0)
+    params = np.array([1.0, 1.0, 0.3, 10.0, 10.0, 2.0, 2.0, 0.2, 5.0])
+    for m in (0, 1):  # the shapes the policy passes, with and without obstacles
+        obs = np.zeros((2, 6 + 2 * m + 4), dtype=np.float32)
+        obs[:, :6] = [[1.0, 1.0, 0.0, 0.0, 2.0, 2.0], [3.0, 3.0, 0.0, 0.0, 2.0, 2.0]]
+        states, radii = np.zeros((2, m, 4)), np.ones((2, m))
+        angles = np.zeros(2)
+        rvo_step(obs, np.arange(2), 2, m, angles, angles, params, 1, states, radii,
+                 np.empty((2, 2), dtype=np.float32))  # fmt: skip
 
 
 class ORCAPolicy:
@@ -169,6 +194,11 @@ class ORCAPolicy:
         self._fallbacks = 0
         self._drawn: tuple[Circle, ...] = ()
         self._live: list[str] = []
+        cfg = self.config
+        self._params = np.array([
+            sc.v_max, cfg.slowdown_distance, sc.robot_radius + cfg.buffer, *sc.workspace,
+            cfg.time_horizon, cfg.time_horizon_obstacles, sc.dt, cfg.neighbor_dist,
+        ], dtype=float)  # fmt: skip
 
     def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """One control cycle for the robots in ``observations``: their ORCA velocities."""
@@ -179,14 +209,38 @@ class ORCAPolicy:
         if not agents:
             return {}
         rows = np.array([self._index[a] for a in agents])
-        seen = self._layout.decode(np.stack([observations[a] for a in agents]).astype(float))
-        velocities, fallback = self._velocities(rows, seen)
-        v_max = self._scenario.v_max
-        commands = np.clip(velocities, -v_max, v_max).astype(np.float32)
-        self._fallbacks += int(fallback.sum())
+        obs = np.stack([observations[a] for a in agents])
+        if self.config.implementation == "compiled" and obs.shape[1:] == (self._layout.size,):
+            commands = self._compiled_step(rows, obs)
+        else:  # the reference (whose decode also names a wrong observation length)
+            velocities, fallback = self._velocities(rows, self._layout.decode(obs.astype(float)))
+            v_max = self._scenario.v_max
+            commands = np.clip(velocities, -v_max, v_max).astype(np.float32)
+            self._fallbacks += int(fallback.sum())
         per_robot = (time.perf_counter() - start) / len(agents)
         self._solve_times.extend([per_robot] * len(agents))
-        return {a: commands[k] for k, a in enumerate(agents)}
+        return dict(zip(agents, commands, strict=True))
+
+    def _compiled_step(self, rows: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """The live robots' float32 commands (L, 2) by :func:`rvo_step`."""
+        sc, cfg = self._scenario, self.config
+        if obs.dtype != np.float32:
+            obs = obs.astype(float)
+        angle = self._rng.uniform(0.0, 2.0 * np.pi, len(rows))
+        length = self._rng.uniform(0.0, cfg.perturbation, len(rows))
+        m = sc.n_obstacles
+        if m:
+            measurements = obs[:, 6 : 6 + 2 * m].astype(float).reshape(len(rows), m, 2)
+            states, covs = self._beliefs_of(rows, measurements)
+            radii = self._obstacle_radii(covs)
+        else:
+            states, radii = np.empty((len(rows), 0, 4)), np.empty((len(rows), 0))
+        commands = np.empty((len(rows), 2), dtype=np.float32)
+        self._fallbacks += rvo_step(
+            obs, rows, sc.n_robots, m, angle, length, self._params, cfg.max_neighbors,
+            states, np.ascontiguousarray(radii), commands,
+        )  # fmt: skip
+        return commands
 
     def _velocities(self, rows: np.ndarray, seen: Any) -> tuple[np.ndarray, np.ndarray]:
         """New velocities (L, 2) and 3D-fallback flags (L,) of the live robots ``rows``."""
@@ -247,11 +301,7 @@ class ORCAPolicy:
         if m == 0:
             empty = np.empty((len(rows), 0, 2))
             return empty, empty, np.empty((len(rows), 0), dtype=bool)
-        states, covs = np.empty((len(rows), m, 4)), np.empty((len(rows), m, 2, 2))
-        for k, i in enumerate(rows):
-            belief = self._beliefs[i]
-            belief.update(seen.obstacle_measurements[k])
-            states[k], covs[k] = belief.state, belief.state_covariance[:, :2, :2]
+        states, covs = self._beliefs_of(rows, seen.obstacle_measurements)
         r_robot = sc.robot_radius + cfg.buffer
         points, directions = obstacle_half_planes(
             seen.position, seen.velocity, states[..., :2], states[..., 2:], covs,
@@ -259,12 +309,31 @@ class ORCAPolicy:
             time_horizon=cfg.time_horizon_obstacles, dt=sc.dt, alpha=cfg.alpha,
         )  # fmt: skip
         gap = np.hypot(*(states[..., :2] - seen.position[:, None]).transpose(2, 0, 1))
-        radii = obstacle_radii(r_robot + sc.obstacle_radius, covs[0], cfg.alpha)
+        return points, directions, gap < cfg.neighbor_dist
+
+    def _beliefs_of(
+        self, rows: np.ndarray, measurements: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Update each live robot's belief with its measurements (L, M, 2); the beliefs'
+        states (L, M, 4) and position covariances (L, M, 2, 2). Records the overlays."""
+        m = self._scenario.n_obstacles
+        states, covs = np.empty((len(rows), m, 4)), np.empty((len(rows), m, 2, 2))
+        for k, i in enumerate(rows):
+            belief = self._beliefs[i]
+            belief.update(measurements[k])
+            states[k], covs[k] = belief.state, belief.state_covariance[:, :2, :2]
+        radii = self._obstacle_radii(covs[0])
         self._drawn = tuple(
             Circle((float(c[0]), float(c[1])), float(r))
             for c, r in zip(states[0, :, :2], np.broadcast_to(radii, m), strict=True)
         )
-        return points, directions, gap < cfg.neighbor_dist
+        return states, covs
+
+    def _obstacle_radii(self, covs: np.ndarray) -> np.ndarray:
+        """The combined radii against the obstacles of the covariances ``covs`` (..., M, 2, 2)."""
+        sc, cfg = self._scenario, self.config
+        base = sc.robot_radius + cfg.buffer + sc.obstacle_radius
+        return np.broadcast_to(obstacle_radii(base, covs, cfg.alpha), covs.shape[:-2])
 
     def statistics(self) -> dict[str, Any]:
         """Per-agent-step times (s), 3D-fallback count, solver failures (0)."""
