@@ -8,8 +8,8 @@ avoidance" (ISRR 2011), the algorithm of the RVO2 library (no RVO2 code is used)
   half-planes of :mod:`baselines.half_planes` and the linear programs of
   :mod:`baselines.linear_programs`; both modules' public names are re-exported here
   (``from baselines.orca import linear_program, orca_half_plane, ...``);
-- :func:`check_points`, :func:`check_scalar`: the input checks of
-  :func:`orca_velocities`.
+- :func:`check_orca_inputs` (with :func:`check_points`, :func:`check_scalar`): the
+  input checks of :func:`orca_velocities`.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from riskenv.checks import is_integer, is_number
 
 __all__ = [
     "EPSILON",
+    "check_orca_inputs",
     "check_points",
     "check_scalar",
     "linear_program",
@@ -96,6 +97,33 @@ def check_scalar(name: str, value: Any, low: float, strict: bool) -> float:
     return float(value)
 
 
+def check_orca_inputs(
+    positions: ArrayLike,
+    velocities: ArrayLike,
+    preferred_velocities: ArrayLike,
+    *,
+    radius: float,
+    max_speed: float,
+    neighbor_dist: float,
+    max_neighbors: int,
+    time_horizon: float,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The checks of :func:`orca_velocities`: its three arrays as float (n, 2), or
+    ``ValueError`` naming the first bad argument and what was expected."""
+    x = check_points("positions", positions)
+    v = check_points("velocities", velocities, len(x))
+    preferred = check_points("preferred_velocities", preferred_velocities, len(x))
+    for name, value, low in (("radius", radius, 0.0), ("max_speed", max_speed, 0.0),
+                             ("neighbor_dist", neighbor_dist, 0.0)):  # fmt: skip
+        check_scalar(name, value, low, strict=False)
+    for name, value in (("time_horizon", time_horizon), ("dt", dt)):
+        check_scalar(name, value, 0.0, strict=True)
+    if not is_integer(max_neighbors) or max_neighbors < 0:
+        raise ValueError(f"max_neighbors must be an integer >= 0, got {max_neighbors!r}")
+    return x, v, preferred
+
+
 def orca_velocities(
     positions: ArrayLike,
     velocities: ArrayLike,
@@ -115,16 +143,11 @@ def orca_velocities(
     ``time_horizon``, Δt = ``dt`` when overlapping), then the LP of
     :func:`linear_program` from its preferred velocity within ``max_speed``.
     """
-    x = check_points("positions", positions)
-    v = check_points("velocities", velocities, len(x))
-    preferred_velocities = check_points("preferred_velocities", preferred_velocities, len(x))
-    for name, value, low in (("radius", radius, 0.0), ("max_speed", max_speed, 0.0),
-                             ("neighbor_dist", neighbor_dist, 0.0)):  # fmt: skip
-        check_scalar(name, value, low, strict=False)
-    for name, value in (("time_horizon", time_horizon), ("dt", dt)):
-        check_scalar(name, value, 0.0, strict=True)
-    if not is_integer(max_neighbors) or max_neighbors < 0:
-        raise ValueError(f"max_neighbors must be an integer >= 0, got {max_neighbors!r}")
+    x, v, preferred_velocities = check_orca_inputs(
+        positions, velocities, preferred_velocities, radius=radius, max_speed=max_speed,
+        neighbor_dist=neighbor_dist, max_neighbors=max_neighbors, time_horizon=time_horizon,
+        dt=dt,
+    )  # fmt: skip
     index, valid = neighbors(x, neighbor_dist=neighbor_dist, max_neighbors=max_neighbors)
     points, directions = orca_half_plane(
         x[index] - x[:, None],

@@ -142,19 +142,31 @@ def preferred_velocities(
     return np.where(distance > 0.0, to_goal / np.where(distance > 0.0, distance, 1.0), 0.0) * speed
 
 
+_NO_OBSTACLES = (np.empty((1, 0, 4)), np.empty((1, 0)))
+"""The belief states and radii :func:`rvo_step` reads when there are no obstacles."""
+
+
+def _stacked(vectors: list) -> np.ndarray | None:
+    """The observation vectors as one (L, size) array (``np.array``, faster than
+    ``np.stack`` for few rows), or None if they do not stack."""
+    try:
+        obs = np.array(vectors)
+    except ValueError:
+        return None
+    return obs if obs.ndim == 2 else None
+
+
 @functools.cache
 def _warm_up() -> None:
     """Load (or compile) the numba linear programs once per process, before any ``act``
     is timed, so that the first cycle's time is ORCA's and not the loader's."""
     linear_program(np.zeros((1, 2)), np.array([[1.0, 0.0]]), np.zeros(2), 1.0)
-    params = np.array([1.0, 1.0, 0.3, 10.0, 10.0, 2.0, 2.0, 0.2, 5.0])
+    params = np.array([1.0, 1.0, 0.3, 10.0, 10.0, 2.0, 2.0, 0.2, 5.0, 0.05])
     for m in (0, 1):  # the shapes the policy passes, with and without obstacles
         obs = np.zeros((2, 6 + 2 * m + 4), dtype=np.float32)
         obs[:, :6] = [[1.0, 1.0, 0.0, 0.0, 2.0, 2.0], [3.0, 3.0, 0.0, 0.0, 2.0, 2.0]]
-        states, radii = np.zeros((2, m, 4)), np.ones((2, m))
-        angles = np.zeros(2)
-        rvo_step(obs, np.arange(2), 2, m, angles, angles, params, 1, states, radii,
-                 np.empty((2, 2), dtype=np.float32))  # fmt: skip
+        states, radii = (np.zeros((2, m, 4)), np.ones((2, m))) if m else _NO_OBSTACLES
+        rvo_step(obs, np.arange(2), 2, m, np.zeros(4), params, 1, states, radii)
 
 
 class ORCAPolicy:
@@ -198,6 +210,7 @@ class ORCAPolicy:
         self._params = np.array([
             sc.v_max, cfg.slowdown_distance, sc.robot_radius + cfg.buffer, *sc.workspace,
             cfg.time_horizon, cfg.time_horizon_obstacles, sc.dt, cfg.neighbor_dist,
+            cfg.perturbation,
         ], dtype=float)  # fmt: skip
 
     def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -209,37 +222,38 @@ class ORCAPolicy:
         if not agents:
             return {}
         rows = np.array([self._index[a] for a in agents])
-        obs = np.stack([observations[a] for a in agents])
-        if self.config.implementation == "compiled" and obs.shape[1:] == (self._layout.size,):
+        vectors = [observations[a] for a in agents]
+        obs = _stacked(vectors) if self.config.implementation == "compiled" else None
+        if obs is not None and obs.shape[1:] == (self._layout.size,):
             commands = self._compiled_step(rows, obs)
         else:  # the reference (whose decode also names a wrong observation length)
-            velocities, fallback = self._velocities(rows, self._layout.decode(obs.astype(float)))
+            seen = self._layout.decode(np.stack(vectors).astype(float))
+            velocities, fallback = self._velocities(rows, seen)
             v_max = self._scenario.v_max
             commands = np.clip(velocities, -v_max, v_max).astype(np.float32)
             self._fallbacks += int(fallback.sum())
         per_robot = (time.perf_counter() - start) / len(agents)
         self._solve_times.extend([per_robot] * len(agents))
-        return dict(zip(agents, commands, strict=True))
+        return {a: commands[k] for k, a in enumerate(agents)}
 
     def _compiled_step(self, rows: np.ndarray, obs: np.ndarray) -> np.ndarray:
         """The live robots' float32 commands (L, 2) by :func:`rvo_step`."""
         sc, cfg = self._scenario, self.config
         if obs.dtype != np.float32:
             obs = obs.astype(float)
-        angle = self._rng.uniform(0.0, 2.0 * np.pi, len(rows))
-        length = self._rng.uniform(0.0, cfg.perturbation, len(rows))
+        draws = self._rng.random(2 * len(rows))  # the reference's two uniform(…, L) calls
         m = sc.n_obstacles
         if m:
             measurements = obs[:, 6 : 6 + 2 * m].astype(float).reshape(len(rows), m, 2)
             states, covs = self._beliefs_of(rows, measurements)
             radii = self._obstacle_radii(covs)
         else:
-            states, radii = np.empty((len(rows), 0, 4)), np.empty((len(rows), 0))
-        commands = np.empty((len(rows), 2), dtype=np.float32)
-        self._fallbacks += rvo_step(
-            obs, rows, sc.n_robots, m, angle, length, self._params, cfg.max_neighbors,
-            states, np.ascontiguousarray(radii), commands,
+            states, radii = _NO_OBSTACLES
+        commands, fallbacks = rvo_step(
+            obs, rows, sc.n_robots, m, draws, self._params, cfg.max_neighbors, states,
+            np.ascontiguousarray(radii),
         )  # fmt: skip
+        self._fallbacks += fallbacks
         return commands
 
     def _velocities(self, rows: np.ndarray, seen: Any) -> tuple[np.ndarray, np.ndarray]:
