@@ -15,9 +15,9 @@ states of the tests); ``tests/test_orca_compiled.py`` holds them together.
   half-planes, both linear programs and the clipped float32 commands.
 
 The neighbours (RVO2's: the ``max_neighbors`` closest within ``neighbor_dist``,
-nearest first, ties by index) come from a uniform grid built per call, searched ring
-by ring outward until no nearer point can remain, about O(1) per agent like RVO2's
-k-d tree.
+nearest first, ties by index) come from a scan of all agents up to ``_SCAN`` of them,
+else from a uniform grid built per call, searched ring by ring outward until no nearer
+point can remain: about O(1) per agent, like RVO2's k-d tree.
 """
 
 from __future__ import annotations
@@ -33,6 +33,8 @@ from baselines.orca import check_orca_inputs
 
 __all__ = ["orca_velocities", "rvo_step"]
 
+_SCAN = 64
+"""Up to this many agents the neighbours come from a scan of all, not the grid."""
 _NORMALS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
 """Outward normals of the walls left, right, bottom, top (as :func:`wall_half_planes`)."""
 
@@ -105,45 +107,56 @@ def _grid(positions):
 
 
 @njit(cache=True)
+def _consider(j, d, k, count, out, dists):
+    """Insert point j at squared distance d into the sorted (d, index) list of the
+    ``count`` nearest so far, if it is among the ``k`` nearest; returns the new count."""
+    if count == k and (d > dists[k - 1] or (d == dists[k - 1] and j > out[k - 1])):
+        return count
+    slot = count if count < k else k - 1  # full: the farthest drops out
+    while slot > 0 and (dists[slot - 1] > d or (dists[slot - 1] == d and out[slot - 1] > j)):
+        dists[slot], out[slot] = dists[slot - 1], out[slot - 1]
+        slot -= 1
+    dists[slot], out[slot] = d, j
+    return min(count + 1, k)
+
+
+@njit(cache=True)
 def _neighbours(positions, grid, i, range_sq, k, out, dists):
     """The (at most) ``k`` points closest to point i, squared distance < ``range_sq``,
     nearest first and ties by index (the order RVO2's k-d tree gives), into ``out``;
-    returns how many. Searches the rings of grid cells around i's cell outward and
-    stops when a ring cannot hold a point nearer than the k-th found."""
+    returns how many. Few points: a scan; else the rings of grid cells around i's cell,
+    outward, until a ring cannot hold a point nearer than the k-th found."""
     x0, y0, size, cols, rows, start, order = grid
     xi, yi = positions[i, 0], positions[i, 1]
+    count = 0
+    if positions.shape[0] <= _SCAN:
+        for j in range(positions.shape[0]):
+            dx, dy = positions[j, 0] - xi, positions[j, 1] - yi
+            d = dx * dx + dy * dy
+            if j != i and d < range_sq:
+                count = _consider(j, d, k, count, out, dists)
+        return count
     ci = min(int((xi - x0) / size), cols - 1)
     ri = min(int((yi - y0) / size), rows - 1)
     last = min(int(math.sqrt(range_sq) / size) + 2, max(cols, rows))
-    count = 0
     for ring in range(last + 1):
-        gap = (ring - 1) * size * (1.0 - 1e-9)  # the nearest a point of this ring can be
-        if ring > 1 and gap * gap > (range_sq if count < k else dists[k - 1]):
+        # The nearest a point of this ring can be: to the edge of rings 0 … ring − 1.
+        gap = min(xi - (x0 + (ci - ring + 1) * size), x0 + (ci + ring) * size - xi,
+                  yi - (y0 + (ri - ring + 1) * size), y0 + (ri + ring) * size - yi)  # fmt: skip
+        gap -= 1e-9 * (size + abs(xi) + abs(yi))  # rounding of the cell indices
+        if ring > 0 and gap > 0.0 and gap * gap > (range_sq if count < k else dists[k - 1]):
             break
         for r in range(max(ri - ring, 0), min(ri + ring, rows - 1) + 1):
-            edge = r == ri - ring or r == ri + ring
-            step = 1 if edge else 2 * ring
-            for c in range(ci - ring, ci + ring + 1, max(step, 1)):
+            step = 1 if r == ri - ring or r == ri + ring else max(2 * ring, 1)
+            for c in range(ci - ring, ci + ring + 1, step):
                 if c < 0 or c >= cols:
                     continue
                 for s in range(start[r * cols + c], start[r * cols + c + 1]):
                     j = order[s]
-                    if j == i:
-                        continue
                     dx, dy = positions[j, 0] - xi, positions[j, 1] - yi
                     d = dx * dx + dy * dy
-                    if d >= range_sq:
-                        continue
-                    if count == k and (d > dists[k - 1] or (d == dists[k - 1] and j > out[k - 1])):
-                        continue
-                    slot = count if count < k else k - 1  # full: the farthest drops out
-                    count = min(count + 1, k)
-                    while slot > 0 and (
-                        dists[slot - 1] > d or (dists[slot - 1] == d and out[slot - 1] > j)
-                    ):
-                        dists[slot], out[slot] = dists[slot - 1], out[slot - 1]
-                        slot -= 1
-                    dists[slot], out[slot] = d, j
+                    if j != i and d < range_sq:
+                        count = _consider(j, d, k, count, out, dists)
     return count
 
 

@@ -86,10 +86,12 @@ def test_the_grid_finds_the_k_d_trees_neighbours_in_its_order(n, spread, neighbo
 
 
 def test_the_grid_breaks_distance_ties_by_index():
-    # A 6 × 6 lattice of 1 m, all points on one line, and coincident points: every
-    # point has many neighbours at exactly the same distance.
-    lattice = np.stack(np.meshgrid(np.arange(6.0), np.arange(6.0)), -1).reshape(-1, 2)
-    for x in (lattice, np.stack([np.arange(40.0), np.zeros(40)], 1), np.zeros((5, 2))):
+    # Lattices of 1 m (scanned, and on the grid), points on one line, coincident points:
+    # every point has many neighbours at exactly the same distance.
+    lattices = [np.stack(np.meshgrid(np.arange(s), np.arange(s)), -1).reshape(-1, 2) * 1.0
+                for s in (6, 12)]  # fmt: skip
+    lines = [np.stack([np.arange(n) * 1.0, np.zeros(n)], 1) for n in (40, 100)]
+    for x in (*lattices, *lines, np.zeros((5, 2)), np.zeros((70, 2))):
         index, valid = grid_neighbours(x, 2.5, 7)
         d = np.sum((x[:, None] - x[None]) ** 2, axis=-1)
         for i in range(len(x)):
@@ -99,11 +101,12 @@ def test_the_grid_breaks_distance_ties_by_index():
 
 
 def generated_states(count, seed=0):
-    """Random teams: sizes 1 … 60, densities from overlapping to sparse, any cap."""
+    """Random teams: sizes 1 … 150 (scanned and on the grid), densities from
+    overlapping to sparse, any cap."""
     rng = np.random.default_rng(seed)
     for _ in range(count):
-        n = int(rng.integers(1, 60))
-        x = rng.uniform(0, rng.uniform(1, 12), (n, 2))
+        n = int(rng.integers(1, 150))
+        x = rng.uniform(0, rng.uniform(1, 12) * math.sqrt(n / 30), (n, 2))
         v, pref = rng.uniform(-1, 1, (2, n, 2))
         settings = {**SETTINGS, "neighbor_dist": float(rng.uniform(0.5, 6)),
                     "max_neighbors": int(rng.integers(0, 12))}  # fmt: skip
@@ -198,8 +201,12 @@ def test_both_implementations_drive_the_same_paper_episode(scenario, policy_clas
     assert len(reference[2][-1]) < len(reference[2][0])  # some robots parked before the end
 
 
-def test_both_implementations_drive_the_same_dense_swap_with_3d_fallbacks():
-    reference, compiled = both_runs(lambda: riskenv.parallel_env("circle-20"), ORCAPolicy, 1)
+@pytest.mark.parametrize(("scenario", "steps"), [("circle-20", None), ("circle-100", 80)])
+def test_both_implementations_drive_the_same_dense_swap_with_3d_fallbacks(scenario, steps):
+    def make():
+        return riskenv.parallel_env(scenario, **({"max_steps": steps} if steps else {}))
+
+    reference, compiled = both_runs(make, ORCAPolicy, 1)
     assert_same_episode(reference, compiled)
     assert reference[3] > 0  # the 3D program ran
 
