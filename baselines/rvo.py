@@ -206,6 +206,7 @@ class ORCAPolicy:
         self._fallbacks = 0
         self._drawn: tuple[Circle, ...] = ()
         self._live: list[str] = []
+        self._rows: tuple[list[str], np.ndarray] = ([], np.empty(0, dtype=int))
         cfg = self.config
         self._params = np.array([
             sc.v_max, cfg.slowdown_distance, sc.robot_radius + cfg.buffer, *sc.workspace,
@@ -221,8 +222,10 @@ class ORCAPolicy:
         agents = self._live = list(observations)
         if not agents:
             return {}
-        rows = np.array([self._index[a] for a in agents])
-        vectors = [observations[a] for a in agents]
+        if agents != self._rows[0]:  # the same robots as last cycle: the same rows
+            self._rows = (agents, np.array([self._index[a] for a in agents]))
+        rows = self._rows[1]
+        vectors = list(observations.values())
         obs = _stacked(vectors) if self.config.implementation == "compiled" else None
         if obs is not None and obs.shape[1:] == (self._layout.size,):
             commands = self._compiled_step(rows, obs)

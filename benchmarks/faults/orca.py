@@ -1,4 +1,4 @@
-"""Bad arguments to ORCA's ``orca_velocities``."""
+"""Bad arguments to ORCA's ``orca_velocities``: the numpy reference and the compiled one."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from .common import Case, api_case
 
 
 def orca_cases() -> list[Case]:
-    from baselines.orca import orca_velocities
+    from baselines import orca, orca_compiled
 
     kw = dict(
         radius=0.25, max_speed=1.0, neighbor_dist=3.0, max_neighbors=5, time_horizon=2.0, dt=0.2
@@ -34,11 +34,14 @@ def orca_cases() -> list[Case]:
         ("str", ([["a", "b"]], [[0, 0]], [[0, 0]]), {}, "positions"),
     ]
     cases = []
-    for name, args, change, mentions in bad:
+    for prefix, module in (("", orca), ("compiled ", orca_compiled)):
+        run = module.orca_velocities
+        for name, args, change, mentions in bad:
 
-        def call(tmp: Path, args: tuple = args, change: dict = change) -> Any:
-            return orca_velocities(*args, **{**kw, **change})
+            def call(tmp: Path, args: tuple = args, change: dict = change, run=run) -> Any:
+                return run(*args, **{**kw, **change})
 
-        cases.append(Case("orca", name, api_case(call, mentions=mentions)))
-    cases.append(Case("orca", "ok", api_case(lambda tmp: orca_velocities(*two, **kw), "ok"), "ok"))
+            cases.append(Case("orca", prefix + name, api_case(call, mentions=mentions)))
+        ok = api_case(lambda tmp, run=run: run(*two, **kw), "ok")
+        cases.append(Case("orca", f"{prefix}ok", ok, "ok"))
     return cases
