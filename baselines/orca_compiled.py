@@ -80,7 +80,7 @@ def _half_plane(px, py, vrx, vry, vx, vy, r, share, tau, dt, lines, m):
 
 @njit(cache=True)
 def _grid(positions):
-    """A uniform grid of the points (about 4 cells per point over their bounding box):
+    """A uniform grid of the points (about 1 cell per point over their bounding box):
     (origin x, origin y, cell size, columns, rows, start of each cell in ``order``
     (cells + 1), ``order``: the points sorted by cell)."""
     n = positions.shape[0]
@@ -88,7 +88,7 @@ def _grid(positions):
     for i in range(n):
         x0, x1 = min(x0, positions[i, 0]), max(x1, positions[i, 0])
         y0, y1 = min(y0, positions[i, 1]), max(y1, positions[i, 1])
-    size = max(0.5 * math.sqrt((x1 - x0) * (y1 - y0) / n), max(x1 - x0, y1 - y0) / (2 * n), 1e-6)
+    size = max(math.sqrt((x1 - x0) * (y1 - y0) / n), max(x1 - x0, y1 - y0) / (2 * n), 1e-6)
     cols, rows = int((x1 - x0) / size) + 1, int((y1 - y0) / size) + 1
     start = np.zeros(cols * rows + 1, dtype=np.int64)
     cell = np.empty(n, dtype=np.int64)
