@@ -142,6 +142,7 @@ def preferred_velocities(
     return np.where(distance > 0.0, to_goal / np.where(distance > 0.0, distance, 1.0), 0.0) * speed
 
 
+_FLOAT32 = np.dtype(np.float32)
 _NO_OBSTACLES = (np.empty((1, 0, 4)), np.empty((1, 0)))
 """The belief states and radii :func:`rvo_step` reads when there are no obstacles."""
 
@@ -242,7 +243,7 @@ class ORCAPolicy:
     def _compiled_step(self, rows: np.ndarray, obs: np.ndarray) -> np.ndarray:
         """The live robots' float32 commands (L, 2) by :func:`rvo_step`."""
         sc, cfg = self._scenario, self.config
-        if obs.dtype != np.float32:
+        if obs.dtype is not _FLOAT32:
             obs = obs.astype(float)
         draws = self._rng.random(2 * len(rows))  # the reference's two uniform(…, L) calls
         m = sc.n_obstacles
@@ -250,12 +251,12 @@ class ORCAPolicy:
             measurements = obs[:, 6 : 6 + 2 * m].astype(float).reshape(len(rows), m, 2)
             states, covs = self._beliefs_of(rows, measurements)
             radii = self._obstacle_radii(covs)
+            radii = np.ascontiguousarray(radii)
         else:
             states, radii = _NO_OBSTACLES
         commands, fallbacks = rvo_step(
-            obs, rows, sc.n_robots, m, draws, self._params, cfg.max_neighbors, states,
-            np.ascontiguousarray(radii),
-        )  # fmt: skip
+            obs, rows, sc.n_robots, m, draws, self._params, cfg.max_neighbors, states, radii
+        )
         self._fallbacks += fallbacks
         return commands
 

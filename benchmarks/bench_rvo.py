@@ -1,7 +1,7 @@
 """ORCA speed: per agent-step, the ORCA core and the ``rvo`` policy beside RVO2, and
 whole ``rvo`` episodes.
 
-    taskset -c 1 python benchmarks/bench_rvo.py [--seed 7] [--states 20] [--repeats 15]
+    taskset -c 1 python benchmarks/bench_rvo.py [--seed 7] [--states 20] [--repeats 50]
         [--cycles 0] [--out benchmarks/results/bench_rvo.json]
 
 **Table 1, circle-swap states** (N = 10, 100, 250). One ``rvo`` episode of circle-N
@@ -262,7 +262,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=7, help="episode seed (the paper's 7)")
     parser.add_argument("--cycles", type=int, default=0, help="cap on cycles; 0: whole episode")
     parser.add_argument("--states", type=int, default=20, help="circle-swap states per N")
-    parser.add_argument("--repeats", type=int, default=15, help="best of this many, table 1")
+    parser.add_argument("--repeats", type=int, default=50, help="best of this many, table 1")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_rvo.json"))
     args = parser.parse_args()
     if args.cycles < 0:
