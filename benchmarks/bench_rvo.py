@@ -200,12 +200,15 @@ def states_table(seed: int, count: int, repeats: int) -> list[dict]:
 
 
 def warm_up() -> None:
-    """Load (or compile) the numba linear programs once, before anything is timed."""
-    env = riskenv.parallel_env("paper-3r2o", max_steps=1)
+    """Load (or compile) the numba kernels once, before anything is timed: a few cycles
+    of ``rvo`` on a paper preset (the belief's second update loads code the first does
+    not, ~0.1 s) and the compiled core."""
+    env = riskenv.parallel_env("paper-3r2o", max_steps=5)
     policy = ORCAPolicy()
     obs, _ = env.reset(seed=0)
     policy.reset(env, 0)
-    policy.act(obs)
+    while env.agents:
+        obs, *_ = env.step(policy.act(obs))
     x = np.array([[0.0, 0.0], [1.0, 0.0]])
     orca_compiled.orca_velocities(x, x, x, radius=0.3, max_speed=1.0, neighbor_dist=5.0,
                                   max_neighbors=10, time_horizon=2.0, dt=0.2)  # fmt: skip
