@@ -2,13 +2,13 @@
 whole ``rvo`` episodes.
 
     taskset -c 1 python benchmarks/bench_rvo.py [--seed 7] [--states 20] [--repeats 50]
-        [--cycles 0] [--out benchmarks/results/bench_rvo.json]
+        [--cycles 0] [--episode-repeats 3] [--out benchmarks/results/bench_rvo.json]
 
 **Table 1, circle-swap states** (N = 10, 100, 250). One ``rvo`` episode of circle-N
 records ``--states`` states evenly spread over the swap (start to 0.9 crossing
-times, all robots still moving); on the same states, side by side, best of
-``--repeats``: the reference
-``baselines.orca.orca_velocities`` (numpy half-planes, k-d tree), the compiled core
+times, all robots still moving); on the same states, side by side, each state's best
+of ``--repeats``: the reference ``baselines.orca.orca_velocities`` (numpy
+half-planes, k-d tree), the compiled core
 ``baselines.orca_compiled.orca_velocities``, the whole policy's ``act`` (compiled
 implementation: observations in, commands out) and, where ``pyrvo`` is installed
 (``pip install pyrvo``, optional, for measuring only), RVO2's C++ ``doStep`` on the
@@ -19,12 +19,13 @@ and RVO2 get the policy's radius (robot + buffer), v_max, neighbour distance and
 from RVO2's (RVO2 computes in float32).
 
 **Table 2, episodes.** One closed-loop episode per scenario (circle swaps of 10 to 250
-robots and the three paper presets), timing every ``act`` call: decoding the
-observations, the robots' Kalman belief updates, the half-planes and the linear
-programs. The env step is not timed. ``KF upd.`` is the share of the act time spent in
-``ObstacleBelief.update`` (filterpy, one filter per obstacle per robot), which the
-circle swaps do not have. ``arrived`` and ``coll.`` say how the episode ended (ORCA
-jams in dense swaps). Target: <= 50 µs per agent-step at N = 100, flat as N grows.
+robots and the three paper presets), run ``--episode-repeats`` times (seeded, so the
+same episode), each ``act`` call's best time: decoding the observations, the robots'
+Kalman belief updates, the half-planes and the linear programs. The env step is not
+timed. ``KF upd.`` is the share of the act time spent in ``ObstacleBelief.update``
+(filterpy, one filter per obstacle per robot), which the circle swaps do not have.
+``arrived`` and ``coll.`` say how the episode ended (ORCA jams in dense swaps).
+Target: <= 50 µs per agent-step at N = 100, flat as N grows.
 
 The numba kernels are loaded before anything is timed. Pin to one core (``taskset``):
 other processes on the machine change absolute times, not the side-by-side ratios.
@@ -214,8 +215,9 @@ def warm_up() -> None:
                                   max_neighbors=10, time_horizon=2.0, dt=0.2)  # fmt: skip
 
 
-def episode(name: str, seed: int, cycles: int) -> dict:
-    """One closed-loop episode of ``rvo`` on ``name``; per-agent-step act times."""
+def run_episode(name: str, seed: int, cycles: int) -> tuple[object, object, np.ndarray]:
+    """One closed-loop episode of ``rvo`` on ``name``: the env, the policy and each
+    cycle's (act time, belief-update time) in s, (cycles, 2)."""
     overrides = {"max_steps": cycles} if cycles else {}
     env = riskenv.parallel_env(name, **overrides)
     policy = ORCAPolicy()
@@ -230,20 +232,29 @@ def episode(name: str, seed: int, cycles: int) -> dict:
         update(self, measurements)
         belief_time += time.perf_counter() - start
 
-    cycle_times, robots, total = [], 0, 0.0
+    times = []
     ObstacleBelief.update = timed  # only for this episode; restored below
     try:
         while env.agents:
-            start = time.perf_counter()
+            belief_time, start = 0.0, time.perf_counter()
             actions = policy.act(obs)
-            elapsed = time.perf_counter() - start
-            total += elapsed
-            robots += len(actions)
-            cycle_times.append(elapsed)
+            times.append((time.perf_counter() - start, belief_time))
             obs, *_ = env.step(actions)
     finally:
         ObstacleBelief.update = update
+    return env, policy, np.array(times)
+
+
+def episode(name: str, seed: int, cycles: int, repeats: int) -> dict:
+    """Table 2's row: the same (seeded, deterministic) episode ``repeats`` times, each
+    cycle's best act time (a preempted call loses) with its belief-update time."""
+    runs = [run_episode(name, seed, cycles) for _ in range(repeats)]
+    env, policy, _ = runs[-1]
+    times = np.stack([r[2] for r in runs])  # (repeats, cycles, 2): the runs are identical
+    best = times[np.argmin(times[:, :, 0], axis=0), np.arange(times.shape[1])]
+    cycle_times, total = best[:, 0], best[:, 0].sum()
     metrics = env.episode_metrics()
+    robots = len(policy.statistics()["solve_times_s"])  # one per robot and cycle
     return {
         "scenario": name,
         "robots": env.scenario.n_robots,
@@ -253,7 +264,7 @@ def episode(name: str, seed: int, cycles: int) -> dict:
         "us_per_agent_step": 1e6 * total / robots,
         "ms_per_cycle": 1e3 * total / len(cycle_times),
         "p95_ms_per_cycle": 1e3 * float(np.percentile(cycle_times, 95)),
-        "belief_share": belief_time / total,
+        "belief_share": best[:, 1].sum() / total,
         "all_arrived": bool(np.isfinite(metrics.arrival_time_s).all()),
         "collisions": metrics.collisions,
         "lp3_fallbacks": policy.statistics()["lp3_fallbacks"],
@@ -266,13 +277,15 @@ def main() -> None:
     parser.add_argument("--cycles", type=int, default=0, help="cap on cycles; 0: whole episode")
     parser.add_argument("--states", type=int, default=20, help="circle-swap states per N")
     parser.add_argument("--repeats", type=int, default=50, help="best of this many, table 1")
+    parser.add_argument("--episode-repeats", type=int, default=3, help="best of, table 2")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_rvo.json"))
     args = parser.parse_args()
     if args.cycles < 0:
         parser.error(f"--cycles must be >= 0, got {args.cycles}")
-    for name in ("states", "repeats"):
+    for name in ("states", "repeats", "episode_repeats"):
         if getattr(args, name) < 1:
-            parser.error(f"--{name} must be >= 1, got {getattr(args, name)}")
+            flag = name.replace("_", "-")
+            parser.error(f"--{flag} must be >= 1, got {getattr(args, name)}")
     warm_up()
     state_rows = states_table(args.seed, args.states, args.repeats)
     print()
@@ -282,7 +295,7 @@ def main() -> None:
         f"{'ms/cycle':>9}{'P95 ms':>8}{'KF upd.':>8}{'arrived':>8}{'coll.':>6}"
     )
     for name in SCENARIOS:
-        row = episode(name, args.seed, args.cycles)
+        row = episode(name, args.seed, args.cycles, args.episode_repeats)
         rows.append(row)
         print(
             f"{name:<12}{row['robots']:>7}{row['obstacles']:>6}{row['cycles']:>7}"
@@ -299,7 +312,7 @@ def main() -> None:
     print(f"N = 100: {at_100:.1f} µs per agent-step ({verdict} the {TARGET_US:.0f} µs target); "
           f"max/min over N = 50…250: {spread:.2f}")  # fmt: skip
     meta = machine_meta(seed=args.seed, cycles_cap=args.cycles, states=args.states,
-                        repeats=args.repeats)  # fmt: skip
+                        repeats=args.repeats, episode_repeats=args.episode_repeats)  # fmt: skip
     payload = {"benchmark": "rvo_agent_step", "target_us_at_100": TARGET_US, "meta": meta}
     targets = {"core_us": CORE_TARGETS_US, "act_over_rvo2": ACT_TARGET_RATIO}
     write_json(args.out, {**payload, "state_targets": targets, "state_rows": state_rows,
