@@ -30,7 +30,7 @@ from typing import Any
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
-from baselines.ppo.features import FeatureConfig
+from baselines.ppo.features import FEATURE_VERSIONS, FeatureConfig
 from riskenv.results import atomic_write, to_json
 
 FORMAT = "riskenv-ppo/1"
@@ -125,6 +125,29 @@ def load_shared(path: str | os.PathLike[str]) -> Checkpoint:
 _SHARED: dict[tuple[str, tuple[int | None, ...]], Checkpoint] = {}
 
 
+class FeatureVersionError(ValueError):
+    """A checkpoint's features are of a version this code does not compute."""
+
+
+def feature_version(features: dict[str, Any]) -> Any:
+    """The feature version of a checkpoint's ``features`` (1 when it names none: it was
+    written before versions existed, on the layout that is now version 1)."""
+    return features.get("version", 1)
+
+
+def check_feature_version(directory: Path, features: dict[str, Any]) -> None:
+    """``FeatureVersionError`` naming the checkpoint and its feature version unless this
+    code computes that version."""
+    version = feature_version(features)
+    if version not in FEATURE_VERSIONS:
+        known = ", ".join(map(str, FEATURE_VERSIONS))
+        raise FeatureVersionError(
+            f"PPO checkpoint {str(directory)!r} has feature version {version!r}; this code "
+            f"computes feature version(s) {known}: retrain it on these features, or act with "
+            "the riskenv release that wrote it"
+        )
+
+
 def load(path: str | os.PathLike[str], device: str = "cpu") -> Checkpoint:
     """The checkpoint at ``path`` (its directory or its ``model.zip``)."""
     given = Path(path)
@@ -145,6 +168,7 @@ def load(path: str | os.PathLike[str], device: str = "cpu") -> Checkpoint:
         meta = json.loads((directory / META).read_text())
         if meta.get("format") != FORMAT:
             raise ValueError(f"format {meta.get('format')!r}, expected {FORMAT!r}")
+        check_feature_version(directory, meta["features"])
         features = FeatureConfig(**meta["features"])
         v_max = float(meta["v_max"])
         normalizer = None
@@ -153,6 +177,8 @@ def load(path: str | os.PathLike[str], device: str = "cpu") -> Checkpoint:
                 normalizer = pickle.load(f)
             normalizer.training, normalizer.norm_reward = False, False  # frozen
         model = PPO.load(directory / MODEL, device=device)
+    except FeatureVersionError:
+        raise
     except Exception as err:  # a corrupt zip, bad JSON, a missing key, a pickle error…
         raise ValueError(
             f"PPO checkpoint {str(directory)!r} cannot be loaded: {type(err).__name__}: {err}"

@@ -42,6 +42,11 @@ from riskenv.checks import is_integer, is_number
 
 GOAL, VELOCITY, WALLS, NEIGHBOUR = 4, 2, 4, 8
 CLEARANCE, CPA_TIME, CPA_CLEARANCE, PRESENT = 4, 5, 6, 7  # columns of a neighbour row
+OWN = GOAL + VELOCITY + WALLS  # the robot's own entries, before the neighbour rows
+FEATURE_VERSIONS = (1,)
+"""Feature versions this code computes: version 1 is the layout of the module doc. A
+change of layout or meaning gets a new number, so that a checkpoint trained on another
+layout is refused by name instead of being fed vectors it cannot read."""
 
 
 @dataclass(frozen=True)
@@ -58,6 +63,8 @@ class FeatureConfig:
         filter (``model="cv"``), which the shipped checkpoint was trained with. A
         checkpoint's belief without a ``model`` (written before there were models) is
         that filter too.
+    version: the layout's version (:data:`FEATURE_VERSIONS`); a checkpoint written
+        before versions existed has version 1, the layout it was trained on.
     """
 
     nearest_obstacles: int = 3
@@ -69,8 +76,14 @@ class FeatureConfig:
     belief: BeliefConfig = field(
         default_factory=lambda: BeliefConfig(model="cv", position_noise=0.02)
     )
+    version: int = FEATURE_VERSIONS[-1]
 
     def __post_init__(self) -> None:
+        if not (is_integer(self.version) and self.version in FEATURE_VERSIONS):
+            known = ", ".join(map(str, FEATURE_VERSIONS))
+            raise ValueError(
+                f"feature version {self.version!r} is not one this code computes ({known})"
+            )
         for key in ("nearest_obstacles", "nearest_robots"):
             value = getattr(self, key)
             if not (is_integer(value) and value >= 0):
@@ -224,6 +237,13 @@ class FeatureEncoder:
     def reset(self) -> None:
         """Forget every belief and frame (a new episode)."""
         self._beliefs, self._frames = {}, {}
+
+    def frame(self, robot: int) -> np.ndarray:
+        """Robot ``robot``'s goal frame (:func:`goal_frame`) at its last :meth:`encode`."""
+        frame = self._frames.get(robot)
+        if frame is None:
+            raise RuntimeError(f"encode robot {robot}'s observation before its frame")
+        return frame
 
     def command(self, robot: int, action: np.ndarray) -> np.ndarray:
         """Robot ``robot``'s goal-frame action (of its last :meth:`encode`) in world axes."""

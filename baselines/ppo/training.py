@@ -28,6 +28,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from baselines.ppo import checkpoint as checkpoints
+from baselines.ppo.extractor import EXTRACTORS, NeighbourExtractor, extractor_of, policy_kwargs
 from baselines.ppo.features import FeatureConfig
 from baselines.ppo.shaping import Shaping
 from baselines.ppo.vec_env import RobotSlotsVecEnv, SlotMonitor
@@ -68,6 +69,10 @@ class TrainConfig:
     single_agent: train on ``riskenv/SingleRobotNav-v0`` (one ego robot, the others
         driven by ``others``, a registered policy) instead of every robot at once;
         ``others`` is unused otherwise.
+    extractor: the features extractor under ``net_arch`` (:mod:`baselines.ppo.extractor`):
+        ``"flat"`` (SB3's, the shipped checkpoint's) or the team-size-free
+        ``"deepsets"`` / ``"attention"`` (which need at least one slot of each kind).
+    width: the embeddings' width of those extractors (unused by ``"flat"``).
     init: a checkpoint directory whose network (and observation statistics) start the
         run instead of random weights, to fine-tune it; ``None``: from scratch. Its
         features, ``net_arch`` and ``normalize`` must match; the new checkpoint stores
@@ -100,6 +105,8 @@ class TrainConfig:
     others: str = "rvo"
     features: FeatureConfig = field(default_factory=FeatureConfig)
     init: str | None = None
+    extractor: str = "flat"
+    width: int = 64
 
     def __post_init__(self) -> None:
         names = (self.scenarios,) if isinstance(self.scenarios, str) else tuple(self.scenarios)
@@ -131,6 +138,16 @@ class TrainConfig:
             raise ValueError(f"net_arch must be layer widths >= 1, got {self.net_arch!r}")
         if self.init is not None:
             object.__setattr__(self, "init", str(self.init))
+        if not isinstance(self.features, FeatureConfig):
+            raise ValueError(f"features must be a FeatureConfig, got {self.features!r}")
+        if not (is_integer(self.width) and self.width >= 1):
+            raise ValueError(f"width must be an integer >= 1, got {self.width!r}")
+        if self.extractor not in EXTRACTORS:
+            raise ValueError(f"extractor must be one of {EXTRACTORS}, got {self.extractor!r}")
+        if self.extractor != "flat":  # the extractor's own checks, before any env is built
+            f = self.features
+            NeighbourExtractor(f.space(), f.nearest_obstacles, f.nearest_robots,
+                               self.extractor, self.width)  # fmt: skip
 
     @property
     def evaluated_on(self) -> str:
@@ -187,6 +204,9 @@ def warm_start(model: PPO, env: VecEnv, config: TrainConfig) -> checkpoints.Chec
     name = f"--init checkpoint {config.init!r}"
     if start.features != config.features:
         raise InitError(f"{name} has features {start.features}, this run {config.features}")
+    if extractor_of(start.model.policy) != config.extractor:
+        raise InitError(f"{name} has extractor {extractor_of(start.model.policy)!r}, "
+                         f"this run {config.extractor!r}")  # fmt: skip
     if (start.normalizer is not None) != config.normalize:
         raise InitError(f"{name} has normalize={start.normalizer is not None}, "
                          f"this run normalize={config.normalize}")  # fmt: skip
@@ -325,7 +345,8 @@ def make_model(config: TrainConfig, env: VecEnv, tensorboard: str | Path | None 
         learning_rate=LinearDecay(config.learning_rate) if config.anneal else config.learning_rate,
         gamma=config.gamma, gae_lambda=config.gae_lambda,
         clip_range=config.clip_range, ent_coef=config.ent_coef,
-        policy_kwargs={"net_arch": list(config.net_arch), "log_std_init": config.log_std_init},
+        policy_kwargs={"net_arch": list(config.net_arch), "log_std_init": config.log_std_init,
+                       **policy_kwargs(config.extractor, config.features, config.width)},
         tensorboard_log=None if tensorboard is None else str(tensorboard), verbose=0,
     )  # fmt: skip
 
