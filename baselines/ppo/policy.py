@@ -7,6 +7,9 @@ other controllers do through the harness. Commands are the network's mean
 (``deterministic=True``, the default), or a sample of its Gaussian drawn from a
 generator seeded by ``reset(env, seed)``; either way clipped into the action box, as
 stable-baselines3's ``predict`` does (and again after the rotation to world axes).
+With ``shield=True`` every command then passes the hard check of the ``mpc`` policy
+(:class:`controllers.shield.Shield`): unchanged if it passes, scaled down or stopped
+if it would bring two robots into contact or a robot past a wall.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import torch
 
 from baselines.ppo import checkpoint as checkpoints
 from baselines.ppo.features import FeatureEncoder
+from controllers.shield import CommandShield
 from riskenv import RiskNavEnv
 
 
@@ -32,15 +36,23 @@ class PPOPolicy:
         checkpoint: a checkpoint directory (or its ``model.zip``); ``None`` takes
             :func:`baselines.ppo.checkpoint.shipped`.
         deterministic: act with the mean of the policy's Gaussian (default) or sample it.
+        shield: pass every command through :class:`controllers.shield.Shield` (the
+            hard check of :mod:`controllers.safety`, default settings).
     """
 
-    OPTIONS = ("checkpoint", "deterministic")
+    OPTIONS = ("checkpoint", "deterministic", "shield")
 
     def __init__(
-        self, checkpoint: str | os.PathLike[str] | None = None, deterministic: bool = True
+        self,
+        checkpoint: str | os.PathLike[str] | None = None,
+        deterministic: bool = True,
+        shield: bool = False,
     ) -> None:
         if not isinstance(deterministic, bool):
             raise ValueError(f"deterministic must be True or False, got {deterministic!r}")
+        if not isinstance(shield, bool):
+            raise ValueError(f"shield must be True or False, got {shield!r}")
+        self._shield = CommandShield() if shield else None
         path = checkpoints.shipped() if checkpoint is None else checkpoint
         self.checkpoint = checkpoints.load_shared(path)
         self.deterministic = deterministic
@@ -58,6 +70,8 @@ class PPOPolicy:
         self._encoder = FeatureEncoder(scenario, self.checkpoint.features)
         self._rng = np.random.default_rng(seed)
         self._times = []
+        if self._shield is not None:
+            self._shield.reset(env)
 
     def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         if self._encoder is None:
@@ -68,6 +82,8 @@ class PPOPolicy:
         actions = self.actions(self._encoder.encode_all(observations))
         commands = self._encoder.commands(list(observations), actions)
         self._times.append((time.perf_counter() - start) / len(observations))
+        if self._shield is not None:  # not timed: the network's time, as before
+            commands = self._shield.filter(observations, commands)
         return commands
 
     def actions(self, features: np.ndarray) -> np.ndarray:
@@ -87,5 +103,7 @@ class PPOPolicy:
         return np.clip(action, -v, v).astype(np.float32)
 
     def statistics(self) -> dict[str, Any]:
-        """``solve_times_s``: network time per robot and step (features included)."""
-        return {"solve_times_s": list(self._times)}
+        """``solve_times_s``: network time per robot and step (features included); with
+        the shield, its counts (:meth:`controllers.shield.CommandShield.statistics`)."""
+        shield = self._shield.statistics() if self._shield is not None else {}
+        return {"solve_times_s": list(self._times), **shield}
