@@ -1,12 +1,16 @@
-"""``python -m baselines.ppo train``: train the shared PPO policy and write a checkpoint."""
+"""``python -m baselines.ppo train``: train the shared PPO policy and write a checkpoint;
+``python -m baselines.ppo imitate``: clone the ``mpc`` policy into a checkpoint that
+``train --init`` fine-tunes."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import shlex
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from riskenv import scenarios
 
@@ -69,8 +73,121 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--tensorboard", metavar="DIR", help="also write TensorBoard logs to DIR")
     t.add_argument("--init", metavar="CHECKPOINT",
                    help="start from this checkpoint's network (fine-tuning) instead of "
-                        "random weights")  # fmt: skip
+                        "random weights; the network flags default to its")  # fmt: skip
+    network_flags(t, None)
+    add_imitate(sub)
     return p
+
+
+def network_flags(p: argparse.ArgumentParser, d: Any) -> None:
+    """The flags of the network's shape; defaults from ``d`` (an ``ImitateConfig``), or
+    ``None``: train's (the --init checkpoint's, else TrainConfig's)."""
+    from baselines.ppo.extractor import EXTRACTORS
+
+    def default(key: str) -> Any:
+        if d is None:
+            return None
+        value = getattr(d.features, key) if key.startswith("nearest") else getattr(d, key)
+        return list(value) if isinstance(value, tuple) else value
+
+    def shown(key: str) -> str:
+        return f"; default {default(key)}" if d is not None else ""
+
+    p.add_argument(
+        "--extractor",
+        choices=EXTRACTORS,
+        default=default("extractor"),
+        help=f"features extractor (flat: the shipped MLP){shown('extractor')}",
+    )
+    p.add_argument(
+        "--width",
+        type=int,
+        default=default("width"),
+        metavar="W",
+        help=f"embedding width of deepsets / attention{shown('width')}",
+    )
+    p.add_argument(
+        "--nearest-robots",
+        type=int,
+        default=default("nearest_robots"),
+        metavar="K",
+        help=f"robot slots of the features{shown('nearest_robots')}",
+    )
+    p.add_argument(
+        "--nearest-obstacles",
+        type=int,
+        default=default("nearest_obstacles"),
+        metavar="K",
+        help=f"obstacle slots of the features{shown('nearest_obstacles')}",
+    )
+    p.add_argument(
+        "--net-arch",
+        type=int,
+        nargs="+",
+        default=default("net_arch"),
+        metavar="N",
+        help=f"hidden layer widths of the policy and value heads{shown('net_arch')}",
+    )
+
+
+def add_imitate(sub: Any) -> None:
+    """The ``imitate`` subcommand's flags."""
+    from baselines.ppo.cloning import ImitateConfig
+
+    d = ImitateConfig()
+    i = sub.add_parser("imitate", help="clone mpc's commands into a checkpoint (a warm start)")
+    i.add_argument("--out", required=True, metavar="DIR", help="checkpoint directory")
+    i.add_argument("--scenario", nargs="+", default=[], metavar="NAME",
+                   help="scenarios to record on, in turn; default the mix: random-NrMo "
+                        "(N 2-8, M 0-6), circle-N (N 2-8), crossing")  # fmt: skip
+    i.add_argument(
+        "--dataset", metavar="NPZ", help="fit on this recorded dataset instead of recording one"
+    )
+    i.add_argument(
+        "--save-dataset",
+        metavar="NPZ",
+        help="where the recorded dataset goes; default DIR/dataset.npz",
+    )
+    valued = [
+        ("--steps", int, d.steps, "N", "labelled robot-steps to record"),
+        ("--workers", int, d.workers, "K", "recording processes"),
+        ("--expert", str, d.expert, "POLICY", "the policy imitated"),
+        ("--seed", int, d.seed, "S", "seeds the episodes, the weights and the batches"),
+        ("--epochs", int, d.epochs, "E", "passes over the dataset"),
+        ("--batch-size", int, d.batch_size, "B", "regression minibatch"),
+        ("--learning-rate", float, d.learning_rate, "LR", "Adam's step size"),
+        ("--validation", float, d.validation, "F", "fraction of episodes held out"),
+        ("--eval-scenario", str, d.eval_scenario, "NAME", "where the result is evaluated"),
+        ("--eval-episodes", int, d.eval_episodes, "K", "harness episodes of that (0: none)"),
+    ]  # fmt: skip
+    for flag, kind, default, metavar, text in valued:
+        i.add_argument(flag, type=kind, default=default, metavar=metavar,
+                       help=f"{text}; default {default}")  # fmt: skip
+    i.add_argument("--quiet", action="store_true", help="no progress lines")
+    network_flags(i, d)
+
+
+def network(args: argparse.Namespace) -> dict[str, Any]:
+    """TrainConfig's network fields from the flags; those not given from --init's
+    checkpoint (so that ``train --init DIR`` fine-tunes DIR's network as it is)."""
+    from baselines.ppo import checkpoint as checkpoints
+    from baselines.ppo.extractor import extractor_of
+    from baselines.ppo.features import FeatureConfig
+
+    given = {"extractor": args.extractor, "width": args.width, "net_arch": args.net_arch,
+             "nearest_robots": args.nearest_robots,
+             "nearest_obstacles": args.nearest_obstacles}  # fmt: skip
+    base, found = FeatureConfig(), {}
+    if args.command == "train" and args.init is not None:
+        start = checkpoints.load(args.init)  # errors name the checkpoint
+        policy = start.model.policy
+        base = start.features
+        found = {"extractor": extractor_of(policy), "net_arch": list(policy.net_arch),
+                 "width": policy.features_extractor_kwargs.get("width", 64)}  # fmt: skip
+    value = {k: v if v is not None else found.get(k) for k, v in given.items()}
+    slots = {k: value[k] for k in ("nearest_robots", "nearest_obstacles") if value[k] is not None}
+    fields = {k: value[k] for k in ("extractor", "width", "net_arch") if value[k] is not None}
+    return {"features": dataclasses.replace(base, **slots), **fields}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -78,6 +195,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command == "imitate":
+        return imitate_main(parser, args, argv)
     from baselines.ppo.shaping import Shaping
     from baselines.ppo.training import InitError, TrainConfig, train
     from riskenv.report import check_directory
@@ -90,6 +209,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as err:
         parser.error(str(err))
     try:
+        shape = network(args)
         config = TrainConfig(
             scenarios=tuple(args.scenario), eval_scenario=args.eval_scenario,
             timesteps=args.timesteps, seed=args.seed, copies=args.copies,
@@ -98,7 +218,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             anneal=args.anneal, collision_weight=args.collision_weight,
             shaping=Shaping(args.proximity_weight, args.obstacle_margin, args.robot_margin),
             normalize=args.normalize, single_agent=args.single_agent, others=args.others,
-            init=args.init,
+            init=args.init, **shape,
         )  # fmt: skip
     except ValueError as err:
         parser.error(str(err))
@@ -112,6 +232,37 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"interrupted; {out} holds the best checkpoint so far", file=sys.stderr)
         return 130
     print(f"wrote the checkpoint to {out} (curve: {out / 'curve.png'})", file=sys.stderr)
+    return 0
+
+
+def imitate_main(parser: argparse.ArgumentParser, args: argparse.Namespace,
+                 argv: Sequence[str]) -> int:  # fmt: skip
+    """``imitate``: record, fit, write the checkpoint; 2 on bad arguments."""
+    from baselines.ppo.cloning import ImitateConfig, imitate
+    from riskenv.report import check_directory
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        parser.error(f"--out {args.out!r} exists and is not a directory")
+    try:
+        check_directory(out)
+        config = ImitateConfig(
+            steps=args.steps, scenarios=tuple(args.scenario), expert=args.expert,
+            workers=args.workers, dataset=args.dataset, seed=args.seed, epochs=args.epochs,
+            batch_size=args.batch_size, learning_rate=args.learning_rate,
+            validation=args.validation, eval_scenario=args.eval_scenario,
+            eval_episodes=args.eval_episodes, **network(args),
+        )  # fmt: skip
+    except ValueError as err:
+        parser.error(str(err))
+    command = f"python -m baselines.ppo {shlex.join(argv)}"
+    log = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    try:
+        imitate(config, out, command, args.save_dataset, log)
+    except KeyboardInterrupt:
+        print("interrupted; no checkpoint written", file=sys.stderr)
+        return 130
+    print(f"wrote the checkpoint to {out}", file=sys.stderr)
     return 0
 
 
