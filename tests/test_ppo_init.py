@@ -87,8 +87,8 @@ def test_a_fine_tuned_curve_continues_its_start(start, tmp_path):
 
 
 def test_the_cli_refuses_a_start_with_another_network_naming_it(start, tmp_path, capsys):
-    code = ppo_main(["train", "--init", str(start), "--scenario", "paper-3r2o",
-                     "--timesteps", "100", "--out", str(tmp_path), "--quiet"])  # fmt: skip
+    code = ppo_main(["train", "--init", str(start), "--scenario", "paper-3r2o", "--net-arch",
+                     "128", "128", "--timesteps", "100", "--out", str(tmp_path), "--quiet"])  # fmt: skip
     err = capsys.readouterr().err
     assert code == 2 and f"--init checkpoint {str(start)!r} has another network" in err
     assert "net_arch [128, 128]" in err and not (tmp_path / checkpoints.MODEL).exists()

@@ -71,7 +71,9 @@ def test_the_training_defaults_are_the_shipped_first_stage_but_for_its_seed():
         training = training["init"]
     first = training["config"]
     defaults = json.loads(json.dumps(asdict(TrainConfig(seed=first["seed"]))))
-    assert set(defaults) - set(first) <= {"init"}  # stage 0 was trained before --init existed
+    # stage 0 was trained before --init and the extractors existed (its was SB3's flat one)
+    assert set(defaults) - set(first) <= {"init", "extractor", "width"}
+    assert defaults["extractor"] == "flat"
     # settings added since (the belief's model and manoeuvre noise) are absent from it
     assert first == _restricted(defaults, first)
     assert defaults["init"] is None

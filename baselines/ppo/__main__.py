@@ -179,7 +179,12 @@ def network(args: argparse.Namespace) -> dict[str, Any]:
              "nearest_obstacles": args.nearest_obstacles}  # fmt: skip
     base, found = FeatureConfig(), {}
     if args.command == "train" and args.init is not None:
-        start = checkpoints.load(args.init)  # errors name the checkpoint
+        try:
+            start = checkpoints.load(args.init)
+        except ValueError as err:  # "PPO checkpoint '…' does not exist", …
+            from baselines.ppo.training import InitError
+
+            raise InitError(f"--init: {err}") from err
         policy = start.model.policy
         base = start.features
         found = {"extractor": extractor_of(policy), "net_arch": list(policy.net_arch),
@@ -220,6 +225,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             normalize=args.normalize, single_agent=args.single_agent, others=args.others,
             init=args.init, **shape,
         )  # fmt: skip
+    except InitError as err:  # as when training starts: exit 2 without the usage
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     except ValueError as err:
         parser.error(str(err))
     command = f"python -m baselines.ppo {shlex.join(argv)}"
