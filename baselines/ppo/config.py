@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from baselines.ppo.extractor import EXTRACTORS, NeighbourExtractor
 from baselines.ppo.features import FeatureConfig
 from baselines.ppo.shaping import Shaping
 from riskenv.checks import is_integer, is_number
@@ -40,6 +41,10 @@ class TrainConfig:
     single_agent: train on ``riskenv/SingleRobotNav-v0`` (one ego robot, the others
         driven by ``others``, a registered policy) instead of every robot at once;
         ``others`` is unused otherwise.
+    extractor: the features extractor under ``net_arch`` (:mod:`baselines.ppo.extractor`):
+        ``"flat"`` (SB3's, the shipped checkpoint's) or the team-size-free
+        ``"deepsets"`` / ``"attention"`` (which need at least one slot of each kind).
+    width: the embeddings' width of those extractors (unused by ``"flat"``).
     init: a checkpoint directory whose network (and observation statistics) start the
         run instead of random weights, to fine-tune it; ``None``: from scratch. Its
         features, ``net_arch`` and ``normalize`` must match; the new checkpoint stores
@@ -72,6 +77,8 @@ class TrainConfig:
     others: str = "rvo"
     features: FeatureConfig = field(default_factory=FeatureConfig)
     init: str | None = None
+    extractor: str = "flat"
+    width: int = 64
 
     def __post_init__(self) -> None:
         names = (self.scenarios,) if isinstance(self.scenarios, str) else tuple(self.scenarios)
@@ -103,6 +110,16 @@ class TrainConfig:
             raise ValueError(f"net_arch must be layer widths >= 1, got {self.net_arch!r}")
         if self.init is not None:
             object.__setattr__(self, "init", str(self.init))
+        if not isinstance(self.features, FeatureConfig):
+            raise ValueError(f"features must be a FeatureConfig, got {self.features!r}")
+        if not (is_integer(self.width) and self.width >= 1):
+            raise ValueError(f"width must be an integer >= 1, got {self.width!r}")
+        if self.extractor not in EXTRACTORS:
+            raise ValueError(f"extractor must be one of {EXTRACTORS}, got {self.extractor!r}")
+        if self.extractor != "flat":  # the extractor's own checks, before any env is built
+            f = self.features
+            NeighbourExtractor(f.space(), f.nearest_obstacles, f.nearest_robots,
+                               self.extractor, self.width)  # fmt: skip
 
     @property
     def evaluated_on(self) -> str:

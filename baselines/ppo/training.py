@@ -29,6 +29,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from baselines.ppo import checkpoint as checkpoints
 from baselines.ppo.config import TrainConfig
+from baselines.ppo.extractor import extractor_of, policy_kwargs
 from baselines.ppo.vec_env import RobotSlotsVecEnv, SlotMonitor
 from riskenv import RewardWeights
 from riskenv.episodes.records import EpisodeRecord
@@ -89,6 +90,9 @@ def warm_start(model: PPO, env: VecEnv, config: TrainConfig) -> checkpoints.Chec
     name = f"--init checkpoint {config.init!r}"
     if start.features != config.features:
         raise InitError(f"{name} has features {start.features}, this run {config.features}")
+    if extractor_of(start.model.policy) != config.extractor:
+        raise InitError(f"{name} has extractor {extractor_of(start.model.policy)!r}, "
+                         f"this run {config.extractor!r}")  # fmt: skip
     if (start.normalizer is not None) != config.normalize:
         raise InitError(f"{name} has normalize={start.normalizer is not None}, "
                          f"this run normalize={config.normalize}")  # fmt: skip
@@ -227,7 +231,8 @@ def make_model(config: TrainConfig, env: VecEnv, tensorboard: str | Path | None 
         learning_rate=LinearDecay(config.learning_rate) if config.anneal else config.learning_rate,
         gamma=config.gamma, gae_lambda=config.gae_lambda,
         clip_range=config.clip_range, ent_coef=config.ent_coef,
-        policy_kwargs={"net_arch": list(config.net_arch), "log_std_init": config.log_std_init},
+        policy_kwargs={"net_arch": list(config.net_arch), "log_std_init": config.log_std_init,
+                       **policy_kwargs(config.extractor, config.features, config.width)},
         tensorboard_log=None if tensorboard is None else str(tensorboard), verbose=0,
     )  # fmt: skip
 
