@@ -15,6 +15,7 @@ from riskenv.placement import FixedPlacement, Layout, PlacementError, RandomPlac
 from riskenv.rewards import RewardWeights
 from riskenv.scenario import Scenario
 from riskenv.single_agent import SingleRobotNavEnv, register
+from riskenv.vector import VectorRiskNavEnv, vector_env
 from riskenv.world import CollisionEvent
 
 __version__ = "0.1.0"
@@ -41,7 +42,9 @@ __all__ = [
     "RiskNavEnv",
     "Scenario",
     "SingleRobotNavEnv",
+    "VectorRiskNavEnv",
     "env",
     "parallel_env",
     "scenarios",
+    "vector_env",
 ]
