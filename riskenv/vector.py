@@ -65,7 +65,12 @@ class VectorRiskNavEnv:
     metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, scenarios: Sequence[Scenario], seed: int | None = None,
-                 reward_weights: RewardWeights | None = None) -> None:  # fmt: skip
+                 reward_weights: RewardWeights | None = None,
+                 arenas_per_space: int = ARENAS_PER_SPACE) -> None:  # fmt: skip
+        if not (is_integer(arenas_per_space) and 1 <= arenas_per_space <= ARENAS_PER_SPACE):
+            raise ValueError(f"arenas_per_space must be an integer in [1, {ARENAS_PER_SPACE}], "
+                             f"got {arenas_per_space!r}")  # fmt: skip
+        self.arenas_per_space = int(arenas_per_space)
         self.scenarios = list(scenarios)
         v_max = sorted({s.v_max for s in self.scenarios})
         if len(v_max) != 1:
@@ -110,14 +115,15 @@ class VectorRiskNavEnv:
         self._size = np.array([s.workspace for s in sc])[:, None, :]
 
     def _make_groups(self) -> tuple[list[tuple[ArenaGroup, np.ndarray]], list[tuple[int, int]]]:
-        """Copies sharing Δt and sub-steps, in spaces of up to 32 arenas."""
+        """Copies sharing Δt and sub-steps, in spaces of up to ``arenas_per_space``."""
         keys = {}
         for c, s in enumerate(self.scenarios):
             keys.setdefault((s.dt, s.physics_substeps), []).append(c)
         groups, where = [], [(0, 0)] * self.num_envs
         for copies in keys.values():
-            for start in range(0, len(copies), ARENAS_PER_SPACE):
-                chunk = np.array(copies[start : start + ARENAS_PER_SPACE])
+            size = self.arenas_per_space
+            for start in range(0, len(copies), size):
+                chunk = np.array(copies[start : start + size])
                 group = ArenaGroup([self.scenarios[c] for c in chunk], self.n_robots,
                                    self.n_obstacles)  # fmt: skip
                 for a, c in enumerate(chunk):
@@ -302,14 +308,22 @@ def vector_env(
     *,
     seed: int | None = None,
     reward_weights: RewardWeights | None = None,
+    arenas_per_space: int = ARENAS_PER_SPACE,
     **overrides: Any,
 ) -> VectorRiskNavEnv:
     """``num_envs`` copies of a scenario (a name or :class:`Scenario`), or of one
     scenario per copy (a sequence of ``num_envs`` of them: mixed batches), each with the
-    Scenario fields in ``overrides`` replaced, stepped as one batch."""
+    Scenario fields in ``overrides`` replaced, stepped as one batch.
+
+    ``arenas_per_space``: copies sharing one pymunk space (1–32). With 1 every episode
+    is bit for bit ``parallel_env``'s; with more (faster), a disc touching two things at
+    once may have its contacts solved in another order, which changes its path by
+    rounding and, rarely, an episode's metrics (their distributions agree:
+    ``benchmarks/bench_vec_env.py --agreement``)."""
     if not (is_integer(num_envs) and num_envs > 0):
         raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-    unknown = unknown_fields(overrides, "vector_env() option", "seed, reward_weights")
+    unknown = unknown_fields(overrides, "vector_env() option",
+                             "seed, reward_weights, arenas_per_space")
     if unknown:
         raise ValueError(unknown)
     if isinstance(scenario, str | Scenario):
@@ -329,4 +343,5 @@ def vector_env(
             if not isinstance(base, Scenario):
                 raise ValueError(f"scenario must be a name or a Scenario, got {item!r}")
             built[item] = registry.overridden(base, dict(overrides))
-    return VectorRiskNavEnv([built[i] for i in items], seed=seed, reward_weights=reward_weights)
+    return VectorRiskNavEnv([built[i] for i in items], seed=seed, reward_weights=reward_weights,
+                            arenas_per_space=arenas_per_space)

@@ -41,9 +41,31 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
-from baselines.ppo.features import FeatureConfig, FeatureEncoder
-from baselines.ppo.shaping import Shaping, proximity_penalty
-from riskenv import RewardWeights, RiskNavEnv, Scenario
+from baselines.ppo.batch_features import BatchFeatureEncoder, proximity_penalties
+from baselines.ppo.features import FeatureConfig
+from baselines.ppo.shaping import Shaping
+from riskenv import RewardWeights, Scenario, VectorRiskNavEnv
+
+INFO_KEYS = ("cost", "distance_to_goal", "collisions", "action_clipped")
+"""Per-robot entries of the batch's infos copied into each slot's info."""
+
+
+class CopyView:
+    """One copy of the batch as ``get_attr`` / ``env_method`` see it: its scenario, its
+    agents and the ones still live."""
+
+    render_mode = None  # copies do not render
+
+    def __init__(self, batch: VectorRiskNavEnv, copy: int) -> None:
+        self._batch, self._copy = batch, copy
+        self.scenario = batch.scenarios[copy]
+        self.possible_agents = [f"robot_{i}" for i in range(self.scenario.n_robots)]
+
+    @property
+    def agents(self) -> list[str]:
+        """The copy's robots still driving."""
+        live = self._batch.active[self._copy]
+        return [a for i, a in enumerate(self.possible_agents) if live[i]]
 
 
 class RobotSlotsVecEnv(VecEnv):
@@ -72,15 +94,15 @@ class RobotSlotsVecEnv(VecEnv):
             raise ValueError(f"every scenario must share one v_max (one action box), got {v_max}")
         self.config = config if config is not None else FeatureConfig()
         self.shaping = shaping
-        self.envs = [RiskNavEnv(s, reward_weights=reward_weights) for s in scenarios]
-        self.encoders = [FeatureEncoder(s, self.config) for s in scenarios]
-        self.slots = [(c, i) for c, e in enumerate(self.envs) for i in range(e.scenario.n_robots)]
+        self.batch = VectorRiskNavEnv(scenarios, reward_weights=reward_weights)
+        self.encoder = BatchFeatureEncoder(scenarios, self.config)
+        self.envs = [CopyView(self.batch, c) for c in range(len(scenarios))]
+        self.slots = [(c, i) for c, s in enumerate(scenarios) for i in range(s.n_robots)]
+        self._copy = np.array([c for c, _ in self.slots])
+        self._robot = np.array([i for _, i in self.slots])
         self._first = [k for k, (_, i) in enumerate(self.slots) if i == 0]
-        v = np.float32(v_max.pop())
-        action_space = self.envs[0].action_space("robot_0")
-        super().__init__(len(self.slots), self.config.space(), action_space)
-        assert float(action_space.high[0]) == v
-        self._copy_seeds: list[int | None] = [None] * len(self.envs)
+        super().__init__(len(self.slots), self.config.space(), self.batch.single_action_space)
+        self._copy_seeds: list[int | None] = [None] * len(scenarios)
         self._actions: np.ndarray | None = None
         self._collided = np.zeros(len(self.slots), dtype=bool)
 
@@ -100,20 +122,14 @@ class RobotSlotsVecEnv(VecEnv):
 
     def reset(self) -> np.ndarray:
         """Reset every copy (with the seeds of :meth:`seed`, once); the slots' features."""
-        obs = np.zeros((self.num_envs, *self.observation_space.shape), np.float32)
-        for c in range(self.n_copies):
-            self._reset_copy(c, obs, self._copy_seeds[c])
+        observations, _ = self.batch.reset(seed=self._copy_seeds)
         self._copy_seeds = [None] * self.n_copies
+        every = np.arange(self.n_copies)
+        self.encoder.reset(every)
+        features = self.encoder.encode(observations, self.batch.robot_mask)
+        self._collided[:] = False
         self.reset_infos = [{} for _ in range(self.num_envs)]
-        return obs
-
-    def _reset_copy(self, c: int, obs: np.ndarray, seed: int | None) -> None:
-        observations, _ = self.envs[c].reset(seed=seed)
-        self.encoders[c].reset()
-        start = self._first[c]
-        for i, agent in enumerate(self.envs[c].possible_agents):
-            obs[start + i] = self.encoders[c].encode(i, observations[agent])
-            self._collided[start + i] = False
+        return features[self._copy, self._robot]
 
     def step_async(self, actions: np.ndarray) -> None:
         actions = np.asarray(actions)
@@ -126,56 +142,69 @@ class RobotSlotsVecEnv(VecEnv):
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         if self._actions is None:
             raise RuntimeError("call step_async(actions) before step_wait()")
-        n = self.num_envs
-        obs = np.zeros((n, *self.observation_space.shape), np.float32)
-        rewards = np.zeros(n, np.float32)
-        dones = np.zeros(n, dtype=bool)
-        infos: list[dict[str, Any]] = [{} for _ in range(n)]
-        for c, env in enumerate(self.envs):
-            start, live = self._first[c], env.agents
-            encoder = self.encoders[c]
-            actions = {
-                a: encoder.command(i, self._actions[start + i])
-                for i, a in enumerate(env.possible_agents)
-                if a in live
-            }
-            observations, rew, term, trunc, info = env.step(actions)
-            for i, agent in enumerate(env.possible_agents):
-                k = start + i
-                if agent not in rew:  # finished earlier: idle
-                    dones[k] = True
-                    zero = np.zeros(self.observation_space.shape, np.float32)
-                    infos[k] = {"idle": True, "terminal_observation": zero,
-                                "TimeLimit.truncated": False}  # fmt: skip
-                    continue
-                rewards[k] = rew[agent]
-                self._collided[k] |= info[agent]["collisions"] > 0
-                features = self.encoders[c].encode(i, observations[agent])
-                if self.shaping is not None:
-                    rewards[k] += proximity_penalty(features, self.config, self.shaping)
-                infos[k] = dict(info[agent])
-                if term[agent] or trunc[agent]:
-                    dones[k] = True
-                    infos[k]["terminal_observation"] = features
-                    infos[k]["TimeLimit.truncated"] = bool(trunc[agent] and not term[agent])
-                    infos[k]["is_success"] = bool(term[agent] and not self._collided[k])
-                else:
-                    obs[k] = features
-            if not env.agents:
-                self._reset_copy(c, obs, None)
+        batch, encoder = self.batch, self.encoder
+        goal_frame = np.zeros((batch.num_envs, batch.n_robots, 2))
+        goal_frame[self._copy, self._robot] = self._actions
+        observations, rew, term, trunc, info = batch.step(encoder.commands(goal_frame))
         self._actions = None
+        ended = info["_final_obs"]
+        last = np.where(ended[:, None, None], info["final_obs"], observations)
+        live = info["live"]
+        features = encoder.encode(last, live)
+        restarted = np.flatnonzero(ended)
+        if len(restarted):
+            encoder.reset(restarted)
+            fresh = encoder.encode(observations[restarted], batch.robot_mask[restarted], restarted)
+        slot_live = live[self._copy, self._robot]
+        slot_features = features[self._copy, self._robot]
+        rewards = np.where(slot_live, rew[self._copy, self._robot], 0.0).astype(np.float32)
+        if self.shaping is not None:
+            penalty = proximity_penalties(slot_features, self.config, self.shaping)
+            rewards += np.where(slot_live, penalty, 0.0).astype(np.float32)
+        finished = (term | trunc)[self._copy, self._robot]
+        dones = ~slot_live | finished
+        obs = np.where((slot_live & ~finished)[:, None], slot_features, 0.0).astype(np.float32)
+        if len(restarted):
+            again = np.isin(self._copy, restarted)
+            obs[again] = fresh[np.searchsorted(restarted, self._copy[again]), self._robot[again]]
+        infos = self._infos(info, slot_live, finished, term, trunc, slot_features)
+        if len(restarted):
+            self._collided[np.isin(self._copy, restarted)] = False
         return obs, rewards, dones, infos
 
+    def _infos(self, info: dict, live: np.ndarray, finished: np.ndarray, term: np.ndarray,
+               trunc: np.ndarray, features: np.ndarray) -> list[dict[str, Any]]:  # fmt: skip
+        """Each slot's info dict, as ``RiskNavEnv`` gives its robot's, plus the slot keys."""
+        at = (self._copy, self._robot)
+        values = {key: info[key][at].tolist() for key in INFO_KEYS}
+        terms = {key: value[at].tolist() for key, value in info["reward_terms"].items()}
+        self._collided |= live & (info["collisions"][at] > 0)
+        terminated, truncated = term[at].tolist(), trunc[at].tolist()
+        zero = np.zeros(self.observation_space.shape, np.float32)
+        infos: list[dict[str, Any]] = []
+        for k in range(self.num_envs):
+            if not live[k]:
+                infos.append({"idle": True, "terminal_observation": zero,
+                              "TimeLimit.truncated": False})  # fmt: skip
+                continue
+            entry = {key: values[key][k] for key in INFO_KEYS}
+            entry["reward_terms"] = {key: terms[key][k] for key in terms}
+            if finished[k]:
+                entry["terminal_observation"] = features[k]
+                entry["TimeLimit.truncated"] = bool(truncated[k] and not terminated[k])
+                entry["is_success"] = bool(terminated[k] and not self._collided[k])
+            infos.append(entry)
+        return infos
+
     def close(self) -> None:
-        for env in self.envs:
-            env.close()
+        self.batch.close()
 
     def _copies(self, indices: Any) -> list[int]:
         """The copy of each slot in ``indices`` (SB3's int, list or ``None`` for all)."""
         return [self.slots[k][0] for k in self._get_indices(indices)]
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
-        """The attribute of the copy each slot belongs to."""
+        """The attribute of the copy each slot belongs to (its :class:`CopyView`)."""
         return [getattr(self.envs[c], attr_name) for c in self._copies(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
@@ -193,7 +222,7 @@ class RobotSlotsVecEnv(VecEnv):
         ]
 
     def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
-        """Copies are bare PettingZoo environments: never wrapped by a Gymnasium wrapper."""
+        """Copies are views of one batch: never wrapped by a Gymnasium wrapper."""
         return [False for _ in self._get_indices(indices)]
 
 
