@@ -54,8 +54,9 @@ def test_mixed_batch_metrics_equal_parallel_env(arenas_per_space):
 
 
 def test_arrivals_and_parking_match_parallel_env():
-    """Commands straight to the goals: robots arrive, park and the copy resets."""
-    venv = riskenv.vector_env(MIXED, 4, seed=5)
+    """Commands straight to the goals: robots arrive, park and the copy resets (one
+    arena per space: bit for bit, contacts included)."""
+    venv = riskenv.vector_env(MIXED, 4, seed=5, arenas_per_space=1)
     obs, info = venv.reset()
     refs = [riskenv.parallel_env(n) for n in MIXED]
     ref_obs = [r.reset(seed=5 + c)[0] for c, r in enumerate(refs)]
