@@ -18,7 +18,6 @@ from gymnasium.vector import AutoresetMode
 from riskenv import scenarios as registry
 from riskenv.checks import is_integer
 from riskenv.metrics import EpisodeMetrics
-from riskenv.obstacles import obstacle_motion
 from riskenv.placement import sample_layout
 from riskenv.rewards import RewardWeights, reward_terms
 from riskenv.scenario import Scenario, unknown_fields
@@ -205,7 +204,8 @@ class VectorRiskNavEnv:
         infos.update(live=live, cost=np.where(live & touched, 1.0, 0.0),
                      collisions=np.where(live, events, 0), action_clipped=live & clipped,
                      distance_to_goal=self.distance.copy(),
-                     reward_terms={k: np.where(live, v, 0.0) for k, v in terms.items()})  # fmt: skip
+                     reward_terms={k: np.where(live, v, 0.0)
+                                   for k, v in terms.items()})  # fmt: skip
         obs = self._observations()
         self._autoreset(obs, infos)
         return obs, rewards, terminations, truncations, infos
@@ -240,7 +240,9 @@ class VectorRiskNavEnv:
         scale = np.broadcast_to(self._max_speed, speed.shape)[too_fast] / speed[too_fast]
         v[too_fast] *= scale[:, None]
         ahead = self.obstacles + 2.0 * v * self._dt[:, None, None]
-        leaving = ((ahead < self._radius) & (v < 0)) | ((ahead > self._size - self._radius) & (v > 0))
+        leaving = ((ahead < self._radius) & (v < 0)) | (
+            (ahead > self._size - self._radius) & (v > 0)
+        )
         self.obstacle_velocities = np.where(leaving & self.obstacle_mask[..., None], -v, v)
 
     def _physics(self, commands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -322,8 +324,9 @@ def vector_env(
     ``benchmarks/bench_vec_env.py --agreement``)."""
     if not (is_integer(num_envs) and num_envs > 0):
         raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-    unknown = unknown_fields(overrides, "vector_env() option",
-                             "seed, reward_weights, arenas_per_space")
+    unknown = unknown_fields(
+        overrides, "vector_env() option", "seed, reward_weights, arenas_per_space"
+    )
     if unknown:
         raise ValueError(unknown)
     if isinstance(scenario, str | Scenario):
@@ -343,5 +346,9 @@ def vector_env(
             if not isinstance(base, Scenario):
                 raise ValueError(f"scenario must be a name or a Scenario, got {item!r}")
             built[item] = registry.overridden(base, dict(overrides))
-    return VectorRiskNavEnv([built[i] for i in items], seed=seed, reward_weights=reward_weights,
-                            arenas_per_space=arenas_per_space)
+    return VectorRiskNavEnv(
+        [built[i] for i in items],
+        seed=seed,
+        reward_weights=reward_weights,
+        arenas_per_space=arenas_per_space,
+    )

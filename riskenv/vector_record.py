@@ -72,7 +72,9 @@ class BatchRecorder:
         new = arrived & np.isnan(self.arrival)
         if new.any():
             c, i = np.nonzero(new)
-            self.arrival[c, i] = [round(s * d, 9) for s, d in zip(self.steps[c], self.dt[c])]
+            self.arrival[c, i] = [
+                round(s * d, 9) for s, d in zip(self.steps[c], self.dt[c], strict=False)
+            ]
 
     def metrics(self, copy: int, n_robots: int, by_kind: np.ndarray) -> EpisodeMetrics:
         """Copy ``copy``'s episode so far; ``by_kind`` its (3,) collision counts per

@@ -41,7 +41,7 @@ def run(config, steps=40, seed=3):
                 compared += 1
         actions = rng.uniform(-1, 1, (len(MIXED), venv.n_robots, 2))
         world = batch.commands(actions)
-        for c, sc in enumerate(venv.scenarios):
+        for c in range(len(MIXED)):
             for i in np.flatnonzero(live[c]):
                 np.testing.assert_array_equal(world[c, i], singles[c].command(i, actions[c, i]))
         obs, _, _, _, info = venv.step(world)

@@ -71,7 +71,7 @@ def test_arrivals_and_parking_match_parallel_env():
     for _ in range(120):
         to_goal = venv.goals - venv.positions
         step = np.clip(to_goal / 0.2, -1, 1)
-        obs, rewards, term, trunc, info = venv.step(step)
+        obs, rewards, term, _trunc, info = venv.step(step)
         assert not (rewards[~info["live"]]).any() and not (term & ~info["live"]).any()
         for c in np.flatnonzero(info["_final_obs"]):
             ended.append((c, info["final_metrics"][c]))
@@ -86,7 +86,7 @@ def test_arrivals_and_parking_match_parallel_env():
 
 def test_one_scenario_gives_parallel_envs_observations_and_spaces():
     venv = riskenv.vector_env("paper-3r2o", 3, seed=9)
-    obs, info = venv.reset()
+    obs, _info = venv.reset()
     assert obs.shape == (3, 3, 18) and obs.dtype == np.float32
     assert venv.single_observation_space == riskenv.parallel_env().observation_space("robot_0")
     assert venv.single_action_space.shape == (2,) and venv.action_space.shape == (3, 3, 2)

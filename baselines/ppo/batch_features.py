@@ -138,7 +138,8 @@ class BatchFeatureEncoder:
         return self._features(c, position, velocity, goal, others, frame)
 
     def _features(self, c: np.ndarray, position: np.ndarray, velocity: np.ndarray,
-                  goal: np.ndarray, others: np.ndarray, frame: np.ndarray) -> np.ndarray:  # fmt: skip
+                  goal: np.ndarray, others: np.ndarray,
+                  frame: np.ndarray) -> np.ndarray:  # fmt: skip
         cfg, v_max = self.config, self.v_max
         to_goal = goal - position  # float32, as features() computes it
         distance = np.hypot(to_goal[..., 0], to_goal[..., 1]).astype(float)
@@ -183,7 +184,9 @@ class BatchFeatureEncoder:
         return np.clip(world, -self.v_max, self.v_max).astype(np.float32)
 
 
-def proximity_penalties(features: np.ndarray, config: FeatureConfig, shaping: Shaping) -> np.ndarray:
+def proximity_penalties(
+    features: np.ndarray, config: FeatureConfig, shaping: Shaping
+) -> np.ndarray:
     """:func:`~baselines.ppo.shaping.proximity_penalty` of (K, size) feature rows: (K,)."""
     if shaping.weight == 0:
         return np.zeros(len(features))
