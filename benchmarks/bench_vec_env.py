@@ -35,6 +35,7 @@ def vector_rate(copies: int, steps: int, seed: int) -> float:
     venv.reset()
     rng = np.random.default_rng(seed)
     actions = rng.uniform(-1, 1, (steps, copies, venv.n_robots, 2))
+    venv.step(actions[0])  # warm-up: numpy and numba first calls
     acted = 0
     start = time.perf_counter()
     for k in range(steps):
@@ -51,6 +52,7 @@ def slots_rate(copies: int, steps: int, seed: int) -> float:
     venv.reset()
     rng = np.random.default_rng(seed)
     actions = rng.uniform(-1, 1, (steps, venv.num_envs, 2)).astype(np.float32)
+    venv.step(actions[0])  # warm-up: the belief's numba kernels load on first use
     start = time.perf_counter()
     for k in range(steps):
         venv.step(actions[k])

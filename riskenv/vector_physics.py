@@ -156,15 +156,15 @@ class ArenaGroup:
     # ----------------------------------------------------------------------- records
 
     def _record_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Per batch record: which records are discs / controls, and their slots."""
+        """Per batch record order: the records of discs and of controls, and their slots."""
         if self._records is None:
             buf = batch.Buffer()
             batch.get_space_bodies(self.space, batch.BodyFields.BODY_ID, buf)
             ids = np.frombuffer(buf.int_buf(), dtype=np.uintp).tolist()
             size = self.arenas * self.slots
             codes = np.array([self._codes.get(i, -1) for i in ids], dtype=np.int64)
-            disc = (codes >= 0) & (codes < size)
-            control = codes >= size
+            disc = np.flatnonzero((codes >= 0) & (codes < size))
+            control = np.flatnonzero(codes >= size)
             self._records = (disc, codes[disc], control, codes[control] - size)
         return self._records
 

@@ -176,23 +176,27 @@ class RobotSlotsVecEnv(VecEnv):
                trunc: np.ndarray, features: np.ndarray) -> list[dict[str, Any]]:  # fmt: skip
         """Each slot's info dict, as ``RiskNavEnv`` gives its robot's, plus the slot keys."""
         at = (self._copy, self._robot)
-        values = {key: info[key][at].tolist() for key in INFO_KEYS}
-        terms = {key: value[at].tolist() for key, value in info["reward_terms"].items()}
+        columns = [info[key][at].tolist() for key in INFO_KEYS]
+        term_keys = list(info["reward_terms"])
+        term_columns = [info["reward_terms"][key][at].tolist() for key in term_keys]
         self._collided |= live & (info["collisions"][at] > 0)
-        terminated, truncated = term[at].tolist(), trunc[at].tolist()
+        success = (term[at] & ~self._collided).tolist()
+        timeout = (trunc[at] & ~term[at]).tolist()
         zero = np.zeros(self.observation_space.shape, np.float32)
         infos: list[dict[str, Any]] = []
-        for k in range(self.num_envs):
-            if not live[k]:
+        by_slot, terms_by_slot = zip(*columns, strict=True), zip(*term_columns, strict=True)
+        rows = zip(live.tolist(), finished.tolist(), by_slot, terms_by_slot, strict=True)
+        for k, (is_live, is_finished, row, term_row) in enumerate(rows):
+            if not is_live:
                 infos.append({"idle": True, "terminal_observation": zero,
                               "TimeLimit.truncated": False})  # fmt: skip
                 continue
-            entry = {key: values[key][k] for key in INFO_KEYS}
-            entry["reward_terms"] = {key: terms[key][k] for key in terms}
-            if finished[k]:
+            entry = dict(zip(INFO_KEYS, row, strict=True))
+            entry["reward_terms"] = dict(zip(term_keys, term_row, strict=True))
+            if is_finished:
                 entry["terminal_observation"] = features[k]
-                entry["TimeLimit.truncated"] = bool(truncated[k] and not terminated[k])
-                entry["is_success"] = bool(terminated[k] and not self._collided[k])
+                entry["TimeLimit.truncated"] = timeout[k]
+                entry["is_success"] = success[k]
             infos.append(entry)
         return infos
 
