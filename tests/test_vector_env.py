@@ -157,3 +157,29 @@ def test_bad_inputs_are_named():
         venv.reset(seed=[1, 2])
     with pytest.raises(ValueError, match="seed must be an integer >= 0, got -1"):
         venv.reset(seed=-1)
+
+
+def batch_episodes(names, arenas_per_space, steps=80):
+    venv = riskenv.vector_env(names, len(names), max_steps=40, arenas_per_space=arenas_per_space)
+    venv.reset(seed=0)
+    rng, out = np.random.default_rng(0), []
+    for _ in range(steps):
+        info = venv.step(rng.uniform(-1.2, 1.2, (len(names), 5, 2)))[4]
+        out += [(c, info["final_metrics"][c]) for c in np.flatnonzero(info["_final_obs"])]
+    return [m for _, m in sorted(out, key=lambda x: x[0])]
+
+
+def test_grouped_arenas_differ_only_where_contacts_pile_up():
+    """32 arenas per space against 1 (= parallel_env): most episodes equal bit for bit,
+    every one with fewer than two collisions does, and the means agree (the 1,000-episode
+    comparison is ``benchmarks/bench_vec_env.py --agreement 1000``)."""
+    names = ["paper-3r2o", "paper-5r4o"] * 32
+    grouped, exact = batch_episodes(names, 32), batch_episodes(names, 1)
+    assert len(grouped) == len(exact) == 128
+    equal = [same(a.as_dict(), b.as_dict()) for a, b in zip(grouped, exact, strict=True)]
+    assert np.mean(equal) >= 0.9
+    assert all(e for e, b in zip(equal, exact, strict=True) if b.collisions < 2)
+    for key in ("min_d_rr_m", "min_d_ro_m", "collisions"):
+        a = np.nanmean([getattr(m, key) for m in grouped])
+        b = np.nanmean([getattr(m, key) for m in exact])
+        assert abs(a - b) <= 0.02 * abs(b), key
