@@ -150,3 +150,77 @@ def test_ppo_seed_makes_training_reproducible():
 
 def test_vec_normalize_wraps_the_slots():
     assert np.isfinite(ppo_parameters(0, normalize=True)).all()
+
+
+class PerCopyReference:
+    """The slots as the per-copy implementation computed them: one RiskNavEnv and one
+    FeatureEncoder per copy, stepped one after the other."""
+
+    def __init__(self, scenarios, seeds, shaping):
+        from baselines.ppo.features import FeatureConfig, FeatureEncoder
+
+        self.config, self.shaping = FeatureConfig(), shaping
+        self.envs = [riskenv.RiskNavEnv(s) for s in scenarios]
+        self.encoders = [FeatureEncoder(s, self.config) for s in scenarios]
+        self.seeds = seeds
+
+    def reset(self):
+        return np.concatenate([self._reset(c, s) for c, s in enumerate(self.seeds)])
+
+    def _reset(self, c, seed):
+        observations, _ = self.envs[c].reset(seed=seed)
+        self.encoders[c].reset()
+        return np.stack(
+            [self.encoders[c].encode(i, o) for i, o in enumerate(observations.values())]
+        )
+
+    def step(self, actions):
+        from baselines.ppo.shaping import proximity_penalty
+
+        obs, rewards, dones, start = [], [], [], 0
+        for c, env in enumerate(self.envs):
+            n, enc = env.scenario.n_robots, self.encoders[c]
+            live = list(env.agents)
+            acts = {a: enc.command(int(a[6:]), actions[start + int(a[6:])]) for a in live}
+            o, r, te, tr, _ = env.step(acts)
+            block = np.zeros((n, self.config.size), np.float32)
+            rew, done = np.zeros(n, np.float32), np.ones(n, bool)
+            for i, a in enumerate(env.possible_agents):
+                if a not in r:
+                    continue
+                f = enc.encode(i, o[a])
+                rew[i] = r[a]
+                if self.shaping is not None:
+                    rew[i] += proximity_penalty(f, self.config, self.shaping)
+                done[i] = te[a] or tr[a]
+                if not done[i]:
+                    block[i] = f
+            if not env.agents:
+                block = self._reset(c, None)
+            obs.append(block), rewards.append(rew), dones.append(done)
+            start += n
+        return np.concatenate(obs), np.concatenate(rewards), np.concatenate(dones)
+
+
+def test_slots_equal_the_per_copy_implementation():
+    """Features, rewards (with shaping) and dones of the batched slots, step by step,
+    against one RiskNavEnv and one FeatureEncoder per copy (mixed 3- and 5-robot copies,
+    arrivals and time-outs; one arena per space, so the physics is bit for bit)."""
+    from baselines.ppo.shaping import Shaping
+
+    scenarios = [P3.replace(max_steps=30), P5.replace(max_steps=45), P3.replace(max_steps=30)]
+    venv = RobotSlotsVecEnv(scenarios, shaping=Shaping(), arenas_per_space=1)
+    seeds = venv.seed(4)
+    reference = PerCopyReference(scenarios, seeds, Shaping())
+    np.testing.assert_allclose(venv.reset(), reference.reset(), rtol=0, atol=1e-9)
+    rng = np.random.default_rng(0)
+    ended = 0
+    for _ in range(100):
+        actions = np.clip(np.array([0.8, 0.0]) + 0.6 * rng.standard_normal((11, 2)), -1, 1)
+        obs, rewards, dones, _ = venv.step(actions.astype(np.float32))
+        want_obs, want_rewards, want_dones = reference.step(actions.astype(np.float32))
+        np.testing.assert_allclose(obs, want_obs, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(rewards, want_rewards, rtol=0, atol=1e-6)
+        np.testing.assert_array_equal(dones, want_dones)
+        ended += int(dones.sum())
+    assert ended > 20

@@ -45,6 +45,7 @@ from baselines.ppo.batch_features import BatchFeatureEncoder, proximity_penaltie
 from baselines.ppo.features import FeatureConfig
 from baselines.ppo.shaping import Shaping
 from riskenv import RewardWeights, Scenario, VectorRiskNavEnv
+from riskenv.vector_physics import ARENAS_PER_SPACE
 
 INFO_KEYS = ("cost", "distance_to_goal", "collisions", "action_clipped")
 """Per-robot entries of the batch's infos copied into each slot's info."""
@@ -77,6 +78,8 @@ class RobotSlotsVecEnv(VecEnv):
         reward_weights: the environment's reward weights.
         shaping: the training-only proximity term added to each slot's reward
             (:mod:`baselines.ppo.shaping`; ``None``: the environment's reward alone).
+        arenas_per_space: copies sharing one pymunk space (:func:`riskenv.vector_env`;
+            1 replays ``RiskNavEnv`` bit for bit, more is faster).
     """
 
     def __init__(
@@ -85,6 +88,7 @@ class RobotSlotsVecEnv(VecEnv):
         config: FeatureConfig | None = None,
         reward_weights: RewardWeights | None = None,
         shaping: Shaping | None = None,
+        arenas_per_space: int = ARENAS_PER_SPACE,
     ) -> None:
         scenarios = list(scenarios)
         if not scenarios or not all(isinstance(s, Scenario) for s in scenarios):
@@ -94,7 +98,9 @@ class RobotSlotsVecEnv(VecEnv):
             raise ValueError(f"every scenario must share one v_max (one action box), got {v_max}")
         self.config = config if config is not None else FeatureConfig()
         self.shaping = shaping
-        self.batch = VectorRiskNavEnv(scenarios, reward_weights=reward_weights)
+        self.batch = VectorRiskNavEnv(
+            scenarios, reward_weights=reward_weights, arenas_per_space=arenas_per_space
+        )
         self.encoder = BatchFeatureEncoder(scenarios, self.config)
         self.envs = [CopyView(self.batch, c) for c in range(len(scenarios))]
         self.slots = [(c, i) for c, s in enumerate(scenarios) for i in range(s.n_robots)]
