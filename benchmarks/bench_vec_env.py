@@ -4,10 +4,11 @@
         [--out benchmarks/results/bench_vec_env.json] [--agreement 1000]
 
 Rows: ``riskenv.vector_env("paper-3r2o", N)`` with random actions for N = 1, 64, 1024
-(agent-steps/s: robots that acted); ``RobotSlotsVecEnv`` over 12 copies (the training
-default) and 1,024 copies with the PPO features (slot-steps/s); the single ``parallel_env`` for comparison; and the peak
-RSS of the process after the 1,024-copy runs. Actions are drawn before timing; resets
-happen inside the timer (autoreset is part of a batched step). Best of ``--repeats``.
+(agent-steps/s: robots that acted); ``RobotSlotsVecEnv`` with the PPO features over
+12 copies (the training default) and 1,024 copies (slot-steps/s); the single
+``parallel_env`` for comparison; and the peak RSS of the process after the 1,024-copy
+runs. Actions are drawn and one warm-up step taken before timing; resets happen inside
+the timer (autoreset is part of a batched step). Best of ``--repeats``.
 
 ``--agreement K`` also runs K episodes (max_steps 60, random actions) of a mixed 3- and
 5-robot batch with 32 arenas per space and with 1, and of ``parallel_env``, and prints
@@ -126,7 +127,9 @@ def main() -> None:
     best("parallel_env paper-3r2o (1 env)", lambda s: single_rate(args.steps * 50, s))
     for n in (1, 64, 1024):
         best(f"vector_env paper-3r2o x {n}", lambda s, n=n: vector_rate(n, args.steps, s))
-    best("RobotSlotsVecEnv 12 x paper-3r2o + features", lambda s: slots_rate(12, args.steps * 20, s))
+    best(
+        "RobotSlotsVecEnv 12 x paper-3r2o + features", lambda s: slots_rate(12, 20 * args.steps, s)
+    )
     best("RobotSlotsVecEnv 1024 x paper-3r2o + features", lambda s: slots_rate(1024, args.steps, s))
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"{'peak RSS (MB) after 1,024 copies':<44}{rss_mb:>12,.0f}")
