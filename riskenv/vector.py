@@ -8,6 +8,7 @@ to 32 copies in one pymunk space (:mod:`riskenv.vector_physics`).
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
@@ -92,6 +93,8 @@ class VectorRiskNavEnv:
         self.robot_mask = np.arange(n) < self._n[:, None]
         self.obstacle_mask = np.arange(m) < self._m[:, None]
         self._groups, self._where = self._make_groups()
+        # pymunk's handlers keep each space alive (World.close): release them with the env
+        self._finalizer = weakref.finalize(self, close_groups, self._groups)
         self.recorder = BatchRecorder(self._dt, self.robot_mask, self.obstacle_mask,
                                       int(self._max_steps.max()))  # fmt: skip
         self._motion = NoiseBlocks([(s.n_obstacles, 2) for s in self.scenarios])
@@ -137,6 +140,9 @@ class VectorRiskNavEnv:
         """Start a new episode in every copy; see the class docstring for ``seed``."""
         if options:
             raise ValueError(f"reset() takes no options, got {options!r}")
+        if not self._finalizer.alive:  # closed: fresh spaces
+            self._groups, self._where = self._make_groups()
+            self._finalizer = weakref.finalize(self, close_groups, self._groups)
         if seed is None and not self._started:
             seed = self._seed
         roots = copy_roots(seed, self.num_envs)
@@ -299,9 +305,15 @@ class VectorRiskNavEnv:
         return {"robot_mask": self.robot_mask.copy(), "obstacle_mask": self.obstacle_mask.copy()}
 
     def close(self) -> None:
-        """Release every pymunk space."""
-        for group, _ in self._groups:
-            group.close()
+        """Release every pymunk space; a closed env needs ``reset()`` before it steps."""
+        self._finalizer()
+        self._started = False
+
+
+def close_groups(groups: list[tuple[ArenaGroup, np.ndarray]]) -> None:
+    """Release the pymunk spaces of ``groups`` (idempotent)."""
+    for group, _ in groups:
+        group.close()
 
 
 def vector_env(

@@ -183,3 +183,15 @@ def test_grouped_arenas_differ_only_where_contacts_pile_up():
         a = np.nanmean([getattr(m, key) for m in grouped])
         b = np.nanmean([getattr(m, key) for m in exact])
         assert abs(a - b) <= 0.02 * abs(b), key
+
+
+def test_a_closed_env_resets_into_fresh_spaces_and_replays_its_seed():
+    venv = riskenv.vector_env("paper-3r2o", 2)
+    first, _ = venv.reset(seed=3)
+    venv.step(np.zeros((2, 3, 2)))
+    venv.close()
+    with pytest.raises(RuntimeError, match="call reset"):
+        venv.step(np.zeros((2, 3, 2)))
+    again, _ = venv.reset(seed=3)
+    np.testing.assert_array_equal(first, again)
+    assert venv.step(np.zeros((2, 3, 2)))[0].shape == (2, 3, 18)
