@@ -37,8 +37,6 @@ ARENAS_PER_SPACE = 32
 KIND_COLUMN = {ROBOT: 0, OBSTACLE: 1, WALL: 2}
 """Column of ``collisions_by_kind`` per kind of the other party (as ``COLLISION_KINDS``)."""
 
-_IDS_VELOCITY = batch.BodyFields.BODY_ID | batch.BodyFields.VELOCITY
-
 
 class ArenaGroup:
     """Arenas of copies that share Δt and sub-steps, in one pymunk space.
@@ -79,6 +77,10 @@ class ArenaGroup:
         self._step_pairs: set[tuple] = set()
         self._recent: set[tuple] = set()
         self._removing = False
+        # pymunk.batch.Buffer never frees its C arrays: one reader and one writer per group,
+        # reused (a Buffer a call leaked about 1.3 KB an episode)
+        self._reader, self._writer = batch.Buffer(), batch.Buffer()
+        self._written: np.ndarray | None = None  # the writer's storage, kept alive
 
     # ------------------------------------------------------------------ construction
 
@@ -158,9 +160,9 @@ class ArenaGroup:
     def _record_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per batch record order: the records of discs and of controls, and their slots."""
         if self._records is None:
-            buf = batch.Buffer()
-            batch.get_space_bodies(self.space, batch.BodyFields.BODY_ID, buf)
-            ids = np.frombuffer(buf.int_buf(), dtype=np.uintp).tolist()
+            self._reader.clear()
+            batch.get_space_bodies(self.space, batch.BodyFields.BODY_ID, self._reader)
+            ids = np.frombuffer(self._reader.int_buf(), dtype=np.uintp).tolist()
             size = self.arenas * self.slots
             codes = np.array([self._codes.get(i, -1) for i in ids], dtype=np.int64)
             disc = np.flatnonzero((codes >= 0) & (codes < size))
@@ -169,9 +171,9 @@ class ArenaGroup:
         return self._records
 
     def _bodies_array(self, fields: batch.BodyFields, width: int) -> np.ndarray:
-        buf = batch.Buffer()
-        batch.get_space_bodies(self.space, fields, buf)
-        return np.frombuffer(buf.float_buf()).reshape(-1, width).copy()
+        self._reader.clear()
+        batch.get_space_bodies(self.space, fields, self._reader)
+        return np.frombuffer(self._reader.float_buf()).reshape(-1, width).copy()
 
     def positions(self) -> np.ndarray:
         """(arenas, slots, 2) true disc centres (m); empty slots read 0."""
@@ -192,9 +194,9 @@ class ArenaGroup:
         n = self.substeps
         targets = (n * commands.reshape(-1, 2) - coasting) / (n - 1)
         records[control] = targets[control_slot]
-        buf = batch.Buffer()
-        buf.set_float_buf(records.ravel())
-        batch.set_space_bodies(self.space, batch.BodyFields.VELOCITY, buf)
+        self._written = np.ascontiguousarray(records.ravel())
+        self._writer.set_float_buf(self._written)
+        batch.set_space_bodies(self.space, batch.BodyFields.VELOCITY, self._writer)
         self.robot_events[:] = 0
         self.obstacle_contacts[:] = 0
         self._step_pairs = set(self._open)
