@@ -12,9 +12,15 @@ no Python per body: Python runs only in the contact callbacks, once per contact 
 or ended, with the same bookkeeping as :class:`~riskenv.world.World` (a contact is a
 new collision only after its pair was apart a whole step; a parked robot is scenery).
 
-Why 32: a shape filter has 32 category bits. Measured on one core (5 discs per arena,
-8 sub-steps, 1,024 arenas): one arena per space about 6,700 env-steps/s, 16 or 32
-overlapping arenas per space about 30,000–34,000 (``benchmarks/bench_vec_env.py``).
+Why 32: a shape filter has 32 category bits, and more arenas per space means fewer
+Python calls. Measured on one shared core, 1,024 copies of paper-3r2o, all settings in
+one run: full steps 8 per space 15,800 agent-steps/s, 16: 17,600, 32: 18,400; pymunk's
+own ``cpSpaceStep`` per arena is cheapest near 8 per space (75 µs against 118 µs at 32
+and 94 µs at 1: overlapping arenas crowd the broad phase), but the Python saved by
+fewer spaces outweighs it. A spatial hash instead of the default tree was slower.
+Arenas in one space no longer replay a one-copy world bit for bit once a disc touches
+two things at once (pymunk solves its contacts in the order its broad phase finds them);
+``arenas_per_space=1`` does (:func:`riskenv.vector_env`).
 """
 
 from __future__ import annotations
