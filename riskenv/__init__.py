@@ -10,6 +10,7 @@ from riskenv.envs.navigation import RiskNavEnv, env, parallel_env
 from riskenv.envs.observation import Observation, ObservationLayout
 from riskenv.envs.rewards import RewardWeights
 from riskenv.envs.single_agent import SingleRobotNavEnv, register
+from riskenv.envs.vector import VectorRiskNavEnv, vector_env
 from riskenv.scenarios.patterns import CirclePlacement, CrossingPlacement, LanesPlacement
 from riskenv.scenarios.placement import FixedPlacement, Layout, PlacementError, RandomPlacement
 from riskenv.scenarios.scenario import Scenario
@@ -41,7 +42,9 @@ __all__ = [
     "RiskNavEnv",
     "Scenario",
     "SingleRobotNavEnv",
+    "VectorRiskNavEnv",
     "env",
     "parallel_env",
     "scenarios",
+    "vector_env",
 ]

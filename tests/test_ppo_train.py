@@ -131,3 +131,24 @@ def test_evaluations_happen_once_per_crossing_even_below_one_vector_step(tmp_pat
         callback.num_timesteps = 36 * step
         callback._on_step()
     assert calls == [36, 72, 108, 144, 180] and callback.next_eval == 190
+
+
+def test_model_selection_takes_the_worst_scene():
+    from baselines.ppo.training import worst_of
+
+    per_scene = {
+        "paper-3r2o": {"success_rate": 0.9, "collision_rate": 0.05, "mean_time_s": 9.0},
+        "circle-8": {"success_rate": 0.4, "collision_rate": 0.5, "mean_time_s": float("nan")},
+        "crossing": {"success_rate": 0.7, "collision_rate": 0.2, "mean_time_s": 11.0},
+    }
+    assert worst_of(per_scene) == {"success_rate": 0.4, "collision_rate": 0.5, "mean_time_s": 10.0}
+
+
+def test_validation_scenes_default_to_the_evaluation_scene():
+    assert TrainConfig().validation_scenes == ("paper-3r2o",)
+    assert TrainConfig(eval_scenario="crossing").validation_scenes == ("crossing",)
+    chosen = TrainConfig(validate=["circle-8", "random-8r6o"])
+    assert chosen.validation_scenes == ("circle-8", "random-8r6o")
+    assert chosen.evaluated_on == "circle-8"
+    with pytest.raises(ValueError, match="unknown scenario 'nowhere'"):
+        TrainConfig(validate=("nowhere",))

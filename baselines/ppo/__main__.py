@@ -42,6 +42,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help="where the periodic evaluation runs; default the first --scenario",
     )
+    t.add_argument(
+        "--validate",
+        nargs="+",
+        default=[],
+        metavar="NAME",
+        help="model selection over these scenes: every evaluation runs on each, and the "
+        "best checkpoint is the one whose worst success is highest",
+    )
     valued = [  # flag, type, default, metavar, help
         ("--timesteps", int, d.timesteps, "T", "robot-steps to train for"),
         ("--seed", int, d.seed, "S", "seeds PPO and every copy's episodes"),
@@ -217,6 +225,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         shape = network(args)
         config = TrainConfig(
             scenarios=tuple(args.scenario), eval_scenario=args.eval_scenario,
+            validate=tuple(args.validate),
             timesteps=args.timesteps, seed=args.seed, copies=args.copies,
             eval_every=args.eval_every, eval_episodes=args.eval_episodes,
             n_steps=args.n_steps, batch_size=args.batch_size, learning_rate=args.learning_rate,

@@ -21,6 +21,9 @@ class TrainConfig:
 
     scenarios: scenario names to train on; ``copies`` copies of each run side by side.
     eval_scenario: where the periodic evaluation runs (``None``: the first scenario).
+    validate: the scenes of model selection; each evaluation runs ``eval_episodes`` on
+        each, and the best checkpoint is the one whose worst success is highest
+        (empty: ``eval_scenario`` alone).
     timesteps: total robot-steps (SB3's ``total_timesteps``; one per slot and step).
     seed: seeds PPO (torch, numpy) and, through ``VecEnv.seed``, every copy's stream.
     n_steps, batch_size, n_epochs, learning_rate, gamma, gae_lambda, clip_range,
@@ -53,6 +56,7 @@ class TrainConfig:
 
     scenarios: tuple[str, ...] = ("paper-3r2o",)
     eval_scenario: str | None = None
+    validate: tuple[str, ...] = ()
     timesteps: int = 6_000_000
     seed: int = 0
     copies: int = 12
@@ -84,7 +88,8 @@ class TrainConfig:
         names = (self.scenarios,) if isinstance(self.scenarios, str) else tuple(self.scenarios)
         if not names:
             raise ValueError("give at least one scenario to train on")
-        every = (*names, *([self.eval_scenario] if self.eval_scenario else []))
+        object.__setattr__(self, "validate", tuple(self.validate))
+        every = (*names, *([self.eval_scenario] if self.eval_scenario else []), *self.validate)
         v_max = {name: scenarios.get(name).v_max for name in every}  # "unknown scenario …"
         if len(set(v_max.values())) > 1:
             raise ValueError(f"every scenario must share one v_max (one action box), got {v_max}")
@@ -123,5 +128,11 @@ class TrainConfig:
 
     @property
     def evaluated_on(self) -> str:
-        """The scenario of the periodic evaluation."""
-        return self.eval_scenario or self.scenarios[0]
+        """The (first) scenario of the periodic evaluation."""
+        return self.validation_scenes[0]
+
+    @property
+    def validation_scenes(self) -> tuple[str, ...]:
+        """The scenes every evaluation runs on: ``validate``, else the one of
+        ``eval_scenario`` (or the first training scenario)."""
+        return self.validate or (self.eval_scenario or self.scenarios[0],)

@@ -76,6 +76,18 @@ def validation_summary(records: Sequence[EpisodeRecord]) -> dict[str, float]:
     }
 
 
+def worst_of(per_scene: dict[str, dict[str, float]]) -> dict[str, float]:
+    """Model selection's figures over several validation scenes: the worst success and
+    collision rates, the mean of the mean times, and which scene was worst."""
+    worst = min(per_scene, key=lambda name: per_scene[name]["success_rate"])
+    times = [s["mean_time_s"] for s in per_scene.values() if not np.isnan(s["mean_time_s"])]
+    return {
+        "success_rate": per_scene[worst]["success_rate"],
+        "collision_rate": max(s["collision_rate"] for s in per_scene.values()),
+        "mean_time_s": float(np.mean(times)) if times else float("nan"),
+    }
+
+
 class InitError(ValueError):
     """``TrainConfig.init`` names a checkpoint this run cannot start from."""
 
@@ -139,6 +151,7 @@ class EvalAndCheckpoint(BaseCallback):
         curve = start.path / checkpoints.CURVE if start is not None else None
         earlier = checkpoints.read_curve(curve, self.steps_before) if curve is not None else []
         self.scenario = scenarios.get(config.evaluated_on)
+        self.scenes = {name: scenarios.get(name) for name in config.validation_scenes}
         self.seeds = range(EVAL_SEED, EVAL_SEED + config.eval_episodes)
         self.best = -1.0
         self.next_eval = config.eval_every
@@ -165,14 +178,19 @@ class EvalAndCheckpoint(BaseCallback):
         """Save the network to ``out/last`` and run it through the harness itself."""
         last = self.out / "last"
         self._save(last, {})
-        records = evaluate.run(
-            [POLICY], scenario=self.scenario, seed=self.seeds.start,
-            episodes=len(self.seeds), options={"checkpoint": str(last)},
-        ).episodes  # fmt: skip
-        result = validation_summary(records)
+        per_scene = {
+            name: validation_summary(evaluate.run(
+                [POLICY], scenario=scene, seed=self.seeds.start, episodes=len(self.seeds),
+                options={"checkpoint": str(last)}, workers=min(2, len(self.seeds)),
+            ).episodes)
+            for name, scene in self.scenes.items()
+        }  # fmt: skip
+        result = worst_of(per_scene)
         point = {"timesteps": self.total_timesteps,
                  "wall_time_s": self.seconds_before + time.perf_counter() - self.started,
                  **result, "stage": self.stage}  # fmt: skip
+        if len(per_scene) > 1:
+            point["scenes"] = per_scene
         self.curve.append(point)
         for key, value in result.items():
             self.logger.record(f"eval/{key}", value)
@@ -198,6 +216,7 @@ class EvalAndCheckpoint(BaseCallback):
             "cpus": torch.get_num_threads(),
             "versions": versions(),
             "evaluation": {"scenario": self.config.evaluated_on,
+                           "scenes": list(self.scenes),
                            "seeds": [self.seeds.start, self.seeds.stop - 1], **point},
         }  # fmt: skip
         if self.init is not None:
