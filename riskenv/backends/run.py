@@ -3,9 +3,9 @@
 A backend runs a list of :class:`~riskenv.episodes.records.EpisodeTask` and hands each outcome,
 with the task's index, to a callback as soon as the episode finishes, so that the
 harness writes it down at once. An episode depends only on its task
-(:func:`~riskenv.episodes.records.run_episode`), so every backend and worker count gives the
+(:func:`~riskenv.episodes.loop.run_episode`), so every backend and worker count gives the
 same outcomes, bar the solve times. BLAS runs on one thread everywhere
-(:func:`~riskenv.episodes.records.one_blas_thread`).
+(:func:`~riskenv.episodes.loop.one_blas_thread`).
 
 ``local``, one worker
     In this process, in task order; the only backend that renders or records a video
@@ -35,7 +35,7 @@ same outcomes, bar the solve times. BLAS runs on one thread everywhere
     (default: all), shut down afterwards and watched by :mod:`riskenv.backends.reaper`
     (Linux), which kills its processes if this one is killed; SIGTERM keeps this
     process's handler (not Ray's). Tasks get
-    :data:`~riskenv.episodes.records.BLAS_THREAD_VARIABLES` = 1 and this process's code
+    :data:`~riskenv.episodes.loop.BLAS_THREAD_VARIABLES` = 1 and this process's code
     directories (the working directory, a script's, the tests') on ``PYTHONPATH``
     (runtime_env env_vars), so that ``module:Class`` policies import as in a spawned
     process; on other machines of a cluster they must be installed.
@@ -291,7 +291,7 @@ def check_reachable(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) -> Non
 
 
 def ray_episode(task: EpisodeTask) -> EpisodeOutcome:
-    """:func:`~riskenv.episodes.records.run_episode` with BLAS on one thread (a Ray task)."""
+    """:func:`~riskenv.episodes.loop.run_episode` with BLAS on one thread (a Ray task)."""
     with one_blas_thread():
         return run_episode(task)
 

@@ -4,7 +4,7 @@ It is started afresh by :mod:`riskenv.backends.pool`, never forked or spawned fr
 harness's own ``__main__``, so a harness started from any script (without an
 ``if __name__ == "__main__":`` guard), ``python -c``, stdin or a notebook runs the
 same. It reads :class:`~riskenv.episodes.records.EpisodeTask` objects from the connection on
-file descriptor FD, runs each with :func:`~riskenv.episodes.records.run_episode` (BLAS on one
+file descriptor FD, runs each with :func:`~riskenv.episodes.loop.run_episode` (BLAS on one
 thread) and sends back the outcome, until the connection closes. It ignores SIGINT:
 the harness decides when a worker ends (it kills it), and on Linux the worker gets
 SIGTERM when the harness dies, even by SIGKILL.

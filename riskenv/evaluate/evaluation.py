@@ -232,7 +232,7 @@ class Evaluation:
 
     def policy_definitions(self) -> dict[str, dict[str, Any]]:
         """{row name: {"policy": name, "options": resolved options}} of every policy
-        row, what ``--resume`` checks (:func:`riskenv.evaluate.arguments.resolved_options`)."""
+        row, what ``--resume`` checks (:func:`riskenv.evaluate.arguments.plain_options`)."""
         grid = self.grid()
         first = grid.alphas[0]
         definitions = {}

@@ -10,8 +10,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-REFLECTION, SPEED_CLAMP, ROBOT_CONTACT, OBSTACLE_CONTACT = 1, 2, 4, 8
-"""Manoeuvres: the events that break an obstacle's constant velocity, as bit flags.
+REFLECTION = 1
+SPEED_CLAMP = 2
+ROBOT_CONTACT = 4
+OBSTACLE_CONTACT = 8
+"""Manoeuvres: the events that break an obstacle's constant velocity, as bit flags
+(REFLECTION, SPEED_CLAMP, ROBOT_CONTACT, OBSTACLE_CONTACT).
 
 A wall reflection and a speed clamp are decided by :func:`obstacle_motion`; a contact
 with a robot or another obstacle by the physics (:class:`riskenv.sim.world.World`). The
