@@ -62,6 +62,16 @@ plugins:
 
 nav:
   - Home: index.md
+  - Getting started: getting-started.md
+  - The environment: environment.md
+  - Evaluating controllers: evaluating.md
+  - The MPC: mpc.md
+  - Safety: safety.md
+  - Is α calibrated?: calibration.md
+  - Baselines: baselines.md
+  - "Learning: PPO and TorchRL": learning.md
+  - Speed: speed.md
+  - Reliability and faults: reliability.md
   - API reference:
       - api/index.md
       - riskenv: api/riskenv.md

@@ -90,14 +90,20 @@ def print_failures(records: Sequence[EpisodeRecord], most: int = 10) -> None:
         print(f"… and {len(failed) - most} more failed episodes", file=sys.stderr)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Print the summary of DIR, write DIR/summary.csv and the figures; the exit code."""
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m riskenv.report``."""
     parser = argparse.ArgumentParser(
         prog="python -m riskenv.report",
         description="Summarise and re-draw an evaluation directory from its episodes.csv.",
     )
     parser.add_argument("dir", metavar="DIR", help="the --out DIR of python -m riskenv.evaluate")
     parser.add_argument("--columns", **COLUMNS_OPTION)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the summary of DIR, write DIR/summary.csv and the figures; the exit code."""
+    parser = build_parser()
     args = parser.parse_args(argv)
     check_columns(parser, args)
     path = Path(args.dir) / "episodes.csv"
