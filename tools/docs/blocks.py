@@ -5,9 +5,10 @@ A block is checked as its marker, an HTML comment on the line before its fence, 
 (``<!-- check: shortened table -->``); a block without one is run as written. How:
 
 - ``run``: run as written (python blocks are executed, bash lines run in a shell);
-- ``shortened``: each command run with few, short episodes (harness and calibration
-  commands: ``--episodes 1 --max-steps 3 --workers 1 --quiet``, ``--out`` a temporary
-  directory): the flags and the code path are checked, not the figures;
+- ``shortened``: each harness or calibration command run with one short episode
+  (``--episodes 1 --max-steps 3 --workers 1 --quiet``, ``--out`` a temporary
+  directory): the flags and the code path are checked, not the figures; the block's
+  other commands are checked as with ``parse``;
 - ``parse``: each command run with ``--help`` appended, which checks the script and
   parses the flags before it: for benchmarks and training runs that take minutes to
   hours, whose tables are timings or summaries of long runs;
@@ -85,9 +86,7 @@ def blocks(path: Path) -> list[Block]:
         table = first_table(text[match.end() :]) if wants_table else None
         if wants_table and table is None:
             raise ValueError(f"{path.name}:{line}: a 'table' marker with no table after it")
-        found.append(
-            Block(path.name, line, match.group("lang"), match.group("code"), kind, table)
-        )
+        found.append(Block(path.name, line, match.group("lang"), match.group("code"), kind, table))
     return found
 
 
@@ -104,6 +103,15 @@ def shortened(command: str, out: Path) -> list[str]:
     if "--out" in argv:
         argv[argv.index("--out") + 1] = str(out)
     return [*argv, *SHORTENED[argv[2]]]
+
+
+def smoke(command: str, out: Path) -> list[str]:
+    """The argv that checks a command of a ``shortened`` block: the command shortened if
+    it is a harness or calibration command, else with ``--help``."""
+    try:
+        return shortened(command, out)
+    except ValueError:
+        return with_help(command)
 
 
 def with_help(command: str) -> list[str]:

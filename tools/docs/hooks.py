@@ -45,7 +45,9 @@ def formatter(parser: argparse.ArgumentParser) -> argparse.HelpFormatter:
 def parser_markdown(parser: argparse.ArgumentParser, level: int = 3) -> str:
     """The usage block and the option table of ``parser``, then of each sub-command."""
     form = formatter(parser)
-    usage = form._format_usage(parser.usage, parser._actions, parser._mutually_exclusive_groups, "")
+    usage = form._format_usage(
+        parser.usage, parser._actions, parser._mutually_exclusive_groups, None
+    )
     lines = [f"```text\n{usage.strip()}\n```", "", "| option | meaning |", "| --- | --- |"]
     subparsers = []
     for action in parser._actions:
