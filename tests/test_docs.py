@@ -4,6 +4,7 @@ the tables beside quick commands equal to what those print; the CLI reference ge
 from the parsers; the docstrings' roles as links; and the site built with --strict."""
 
 import importlib.util
+import os
 import re
 import shutil
 import subprocess
@@ -239,9 +240,10 @@ def test_the_site_builds_strictly(tmp_path):
     done = subprocess.run(
         [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path)],
         cwd=ROOT, capture_output=True, text=True, timeout=600, check=False,
+        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},  # Material's banner about MkDocs 2
     )  # fmt: skip
     assert done.returncode == 0, done.stderr[-5000:]
-    assert "WARNING" not in done.stderr
+    assert "WARNING -" not in done.stderr
     html = (tmp_path / "evaluating" / "index.html").read_text()
     assert "--episode-timeout" in html  # the generated CLI reference
 
@@ -254,9 +256,12 @@ def test_the_tables_script_compares_all_but_the_timings():
         return docblocks.Block("x.md", 1, "bash", command + "\n", "run", shown)
 
     shown = "| P | Mean solve (ms) | n |\n|---|---|---|\n| mpc | 0.1 | 3 |\n"
-    assert tables.compare(block("| P | Mean solve (ms) | n |\\n|-|-|-|\\n| mpc | 9.9 | 3 |\\n", shown)) == []
-    assert tables.compare(block("| P | Mean solve (ms) | n |\\n|-|-|-|\\n| mpc | 0.1 | 4 |\\n", shown)) == [
-        "page:    ['mpc', '3']\nprinted: ['mpc', '4']"
-    ]
+    assert (
+        tables.compare(block("| P | Mean solve (ms) | n |\\n|-|-|-|\\n| mpc | 9.9 | 3 |\\n", shown))
+        == []
+    )
+    assert tables.compare(
+        block("| P | Mean solve (ms) | n |\\n|-|-|-|\\n| mpc | 0.1 | 4 |\\n", shown)
+    ) == ["page:    ['mpc', '3']\nprinted: ['mpc', '4']"]
     with pytest.raises(ValueError, match="the command printed no table"):
         tables.compare(block("nothing", shown))

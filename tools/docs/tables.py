@@ -12,6 +12,7 @@ Exit 1 names each table that differs, and prints the rows that do.
 from __future__ import annotations
 
 import argparse
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -24,6 +25,8 @@ from tools.docs.blocks import ROOT, Block, all_blocks, cells, printed_table, wit
 def compare(block: Block) -> list[str]:
     """The differences between the page's table and what the block's command prints."""
     (command,) = block.commands()
+    if command.startswith("python "):  # this interpreter, the one riskenv is installed in
+        command = f"{shlex.quote(sys.executable)} {command[len('python ') :]}"
     done = subprocess.run(
         command, shell=True, cwd=ROOT, capture_output=True, text=True, check=False
     )
