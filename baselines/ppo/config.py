@@ -16,7 +16,7 @@ from riskenv.scenarios import presets as scenarios
 class TrainConfig:
     """Settings of a training run; a checkpoint stores them all. The defaults are the
     shipped checkpoint's first stage, but for its seed (1); its second stage
-    fine-tunes that with ``init`` (the README gives both commands).
+    fine-tunes that with ``init`` (docs/learning.md gives both commands).
 
     scenarios: scenario names to train on; ``copies`` copies of each run side by side.
     eval_scenario: where the periodic evaluation runs (``None``: the first scenario).

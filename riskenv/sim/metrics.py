@@ -40,7 +40,7 @@ def after_obstacle_hit(collisions: np.ndarray, window: float = 1.0) -> np.ndarra
     """(k,) bool per row of ``trajectory()["collisions"]`` (time, robot, kind, other): a
     robot–robot or robot–wall contact that began within ``window`` s after an obstacle
     hit one of its robots (at the same time or before). Such a robot was pushed: its
-    planner's check covers its own commands, not an obstacle's push (README, Safety)."""
+    planner's check covers its own commands, not an obstacle's push (docs/safety.md)."""
     collisions = np.asarray(collisions, dtype=float)
     if collisions.size == 0:
         collisions = collisions.reshape(0, 4)
