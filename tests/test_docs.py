@@ -206,7 +206,7 @@ def test_the_api_pages_list_every_module_of_a_package():
     assert listed == ["::: riskenv.sim", *(f"::: riskenv.sim.{m}" for m in on_disk)]
 
 
-def test_sphinx_roles_become_links_resolved_in_scope(tmp_path, monkeypatch):
+def test_sphinx_roles_become_links_resolved_in_scope(tmp_path, monkeypatch, caplog):
     monkeypatch.chdir(tmp_path)  # griffe would find the real riskenv here
     griffe = pytest.importorskip("griffe")
     from tools.docs import sphinx_roles
@@ -231,6 +231,12 @@ def test_sphinx_roles_become_links_resolved_in_scope(tmp_path, monkeypatch):
         )
         assert sphinx_roles.linked(pkg, ":class:`Thing`", index=index) == (
             "[`Thing`][riskenv.a.Thing]"
+        )
+        twice = {"go": ["riskenv.a.Thing.go", "riskenv.b.Other.go"]}
+        assert sphinx_roles.linked(pkg, ":meth:`go`", index=twice) == "`go`"
+        assert "riskenv: cannot resolve :meth:`go`" in caplog.text
+        assert sphinx_roles.linked(pkg, "The schema::\n\n    a = 1", index=index) == (
+            "The schema:\n\n    a = 1"
         )
 
 

@@ -15,6 +15,7 @@ import re
 import griffe
 
 ROLE = re.compile(r":(?:py:)?(class|func|meth|mod|data|attr|exc|obj|const):`([^`]+)`")
+LITERAL = re.compile(r"(\S)::$", re.M)  # reST's "text::" before a literal block: "text:"
 OURS = ("riskenv", "controllers", "baselines")
 logger = griffe.logger
 
@@ -50,7 +51,9 @@ def private(path: str) -> bool:
 
 
 def linked(obj: griffe.Object, text: str, *, index: dict[str, list[str]]) -> str:
-    """``text`` with every role replaced by a cross-reference or, for foreign names, code.
+    """``text`` with every role replaced by a cross-reference or, for foreign names, code
+    (and reST's ``text::`` before an indented literal block, which Markdown shows as code
+    already, as ``text:``).
 
     A target not in scope is looked up by its name among the package's objects (a
     docstring may name a class of a sibling module it does not import); one match is
@@ -69,7 +72,7 @@ def linked(obj: griffe.Object, text: str, *, index: dict[str, list[str]]) -> str
             return f"`{title}`"
         return f"[`{title}`][{path}]"
 
-    return ROLE.sub(replace, text)
+    return LITERAL.sub(r"\1:", ROLE.sub(replace, text))
 
 
 def walk(obj: griffe.Object):
