@@ -271,3 +271,17 @@ def test_the_tables_script_compares_all_but_the_timings():
     ) == ["page:    ['mpc', '3']\nprinted: ['mpc', '4']"]
     with pytest.raises(ValueError, match="the command printed no table"):
         tables.compare(block("nothing", shown))
+
+
+def test_the_readme_headline_figures_are_the_pages():
+    """The README's short tables are cut from the pages' full ones: every figure of theirs
+    is on a page (the paper protocol's table, printed by its command, is checked above)."""
+    results = section("Results")
+    pages = "".join(p.read_text(encoding="utf-8") for p in (ROOT / "docs").glob("*.md"))
+    printed = {b.table for b in BLOCKS if b.page == "README.md" and b.table}
+    for table in printed:
+        results = results.replace(table, "")
+    tables = re.findall(r"^\|.*\|$", results, flags=re.M)
+    figures = {f for row in tables for f in re.findall(r"\d[\d,]*(?:\.\d+)?%?", row)}
+    assert len(figures) > 40
+    assert sorted(f for f in figures if f not in pages) == []
