@@ -200,6 +200,18 @@ def test_the_cli_reference_renders_sub_commands():
     assert "| `--timesteps T` | robot-steps to train for; default 6000000 |" in text
 
 
+def test_the_columns_table_is_the_metric_spec():
+    from riskenv.episodes.columns import COLUMNS
+
+    rows = hooks.columns_markdown().splitlines()
+    assert rows[2] == (
+        "| `time_to_finish_s` | Time to finish (s) | measure | simulated time at which the last "
+        "robot arrived (s); empty unless all did |"
+    )
+    assert [r.split("`")[1] for r in rows[2:]] == [c.key for c in COLUMNS]
+    assert "<!-- columns -->" in (ROOT / "docs" / "evaluating.md").read_text()
+
+
 def test_the_api_pages_list_every_module_of_a_package():
     listed = hooks.api_markdown("riskenv.sim").split("\n\n")
     on_disk = sorted(p.stem for p in (ROOT / "riskenv" / "sim").glob("[!_]*.py"))

@@ -3,8 +3,10 @@ pages' module lists from the packages on disk, so that neither can drift.
 
 A page line ``<!-- cli: package.module:function -->`` becomes the usage and an option
 table of the parser that ``function()`` returns (each sub-command in turn);
-``<!-- api: package -->`` becomes one mkdocstrings ``::: module`` block per public
-module of the package, so that a new module is documented without editing a page.
+``<!-- columns -->`` becomes the table of the harness's metric spec
+(``riskenv.episodes.columns.COLUMNS``); ``<!-- api: package -->`` becomes one
+mkdocstrings ``::: module`` block per public module of the package, so that a new
+module is documented without editing a page.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 CLI = re.compile(r"^<!-- cli: ([\w.]+):(\w+) -->$", re.M)
 API = re.compile(r"^<!-- api: ([\w.]+) -->$", re.M)
+COLUMNS = "<!-- columns -->"
 WIDTH = "96"
 
 
@@ -96,7 +99,19 @@ def api_markdown(package: str) -> str:
     return "\n\n".join(f"::: {name}" for name in modules(package))
 
 
+def columns_markdown() -> str:
+    """The metric spec as a table: key, printed header, kind and what it is."""
+    from riskenv.episodes.columns import COLUMNS as SPEC
+
+    lines = ["| key | header | kind | what |", "| --- | --- | --- | --- |"]
+    for c in SPEC:
+        lines.append(f"| `{c.key}` | {cell(c.header)} | {c.kind} | {cell(c.doc)} |")
+    return "\n".join(lines)
+
+
 def on_page_markdown(markdown: str, **kwargs) -> str:
-    """Expand the page's ``cli:`` and ``api:`` markers."""
+    """Expand the page's ``cli:``, ``columns`` and ``api:`` markers."""
     markdown = CLI.sub(lambda m: cli_markdown(m.group(1), m.group(2)), markdown)
+    if COLUMNS in markdown:
+        markdown = markdown.replace(COLUMNS, columns_markdown())
     return API.sub(lambda m: api_markdown(m.group(1)), markdown)
