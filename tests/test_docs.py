@@ -168,8 +168,10 @@ def test_shortening_and_tables_read_as_documented(tmp_path):
     ]  # fmt: skip
     with pytest.raises(ValueError, match=r"cannot shorten 'python bench\.py': not a harness"):
         docblocks.shortened("python bench.py", tmp_path)
-    table = "| a | Mean solve (ms) | b |\n|---|---|---|\n| 1 | 0.3 | x |\n"
-    assert docblocks.without_timings(docblocks.cells(table)) == [["a", "b"], ["1", "x"]]
+    table = "| a | Mean solve (ms) | Wall collisions | wall (s) |\n|---|---|---|---|\n| 1 | 0.3 | 2 | 9 |\n"
+    assert docblocks.without_timings(docblocks.cells(table)) == [
+        ["a", "Wall collisions"], ["1", "2"],
+    ]  # fmt: skip
 
 
 def test_the_cli_reference_holds_every_option_of_every_parser():

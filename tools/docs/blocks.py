@@ -33,7 +33,7 @@ KINDS = ("run", "shortened", "parse", "setup", "output", "screen", "gpu")
 FENCE = re.compile(
     r"(?:^<!-- check: (?P<marker>[^>]*?) -->\n)?^```(?P<lang>\w*)\n(?P<code>.*?)^```\n", re.M | re.S
 )
-TIMING = re.compile(r"solve \(ms\)|\(µs\)|µs |steps/s|wall|\(ms\)", re.I)
+TIMING = re.compile(r"\((ms|µs)\)|µs per|steps/s|episodes/s|wall \(s\)|start-up")
 PLACEHOLDERS = {"SCENARIO": "paper-3r2o"}
 SHORTENED = {
     "riskenv.evaluate": ["--episodes", "1", "--max-steps", "3", "--workers", "1", "--quiet"],
