@@ -16,7 +16,14 @@ from pathlib import Path
 PACKAGES = ("riskenv", "controllers", "baselines")
 """The top-level packages whose imports are checked."""
 
-FACES = ("riskenv", "riskenv.riskenv_v0", "riskenv.marl", "riskenv.report", "riskenv.policy")
+FACES = (
+    "riskenv",
+    "riskenv.riskenv_v0",
+    "riskenv.riskenv_v1",
+    "riskenv.marl",
+    "riskenv.report",
+    "riskenv.policy",
+)
 """riskenv's faces: the paths users import, which re-export from the layers."""
 
 LAYERS: tuple[tuple[str, ...], ...] = (

@@ -39,7 +39,9 @@ class RiskNavEnv(ParallelEnv):
     **Observation** one float32 vector per robot, see :mod:`riskenv.envs.observation`:
     own position and velocity, goal, a noisy measurement of every obstacle
     (σ_meas = 0.25 m, independent per robot), the other robots' exact positions and
-    velocities. Decode with ``env.observation_layout.decode(obs)``.
+    velocities. Decode with ``env.observation_layout.decode(obs)``. With a sensor
+    that can miss (``scenario.sensor``, :mod:`riskenv.scenarios.sensor`), M measured
+    flags follow and ``metadata["name"]`` is ``riskenv_v1``.
 
     **Reward** progress toward the goal, a goal bonus, a collision penalty and a time
     penalty, see :mod:`riskenv.envs.rewards`; ``infos[agent]["cost"]`` is 1.0 on a step with
@@ -93,6 +95,8 @@ class RiskNavEnv(ParallelEnv):
         self.render_mode = render_mode
         self.reward_weights = reward_weights or RewardWeights()
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / scenario.dt))}
+        if scenario.sensor.can_miss:  # the observation carries measured flags
+            self.metadata["name"] = "riskenv_v1"
         self.possible_agents = [f"robot_{i}" for i in range(scenario.n_robots)]
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self.agents: list[str] = []
@@ -229,7 +233,7 @@ class RiskNavEnv(ParallelEnv):
     def _observations(self, agents: Sequence[str]) -> dict[str, np.ndarray]:
         sim = self.simulation
         vectors = self.observation_layout.encode(
-            sim.positions, sim.velocities, sim.goals, sim.measurements
+            sim.positions, sim.velocities, sim.goals, sim.measurements, sim.measured
         )
         return {a: vectors[self._index[a]] for a in agents}
 

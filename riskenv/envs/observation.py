@@ -8,6 +8,9 @@ Robot ``i`` observes one flat float32 vector, world frame, metres and m/s::
     [4:6]            own goal g_i
     [6:6+2M]         measurement z_ij of each obstacle j = 0 … M-1, (x, y) each
     [6+2M:6+2M+4(N-1)]  each other robot k ≠ i in increasing index: (x, y, vx, vy)
+    [.. : .. + M]    only when the scenario's sensor can miss (``riskenv_v1``): 1.0 if
+                     obstacle j was measured this step, else 0.0 (its z_ij is then the
+                     last one delivered, or 0 before the first)
 
 Controllers use :meth:`ObservationLayout.decode` and never index raw offsets. The
 vector holds no obstacle ground truth. Bounds and their (practically never active)
@@ -38,6 +41,7 @@ class Observation:
     obstacle_measurements: np.ndarray  # (..., M, 2)
     other_positions: np.ndarray  # (..., N-1, 2)
     other_velocities: np.ndarray  # (..., N-1, 2)
+    measured: np.ndarray  # (..., M) bool: obstacle j measured this step (all without flags)
 
 
 @dataclass(frozen=True)
@@ -57,6 +61,7 @@ class ObservationLayout:
     workspace: tuple[float, float] | None = None  # None: positions unbounded
     velocity_bound: float = math.inf
     measurement_margin: float = math.inf
+    flags: bool = False  # the M measured flags at the end (sensors that can miss)
 
     @classmethod
     def for_scenario(cls, scenario: Scenario) -> ObservationLayout:
@@ -66,13 +71,16 @@ class ObservationLayout:
             scenario.n_obstacles,
             scenario.workspace,
             velocity_bound=2.0 * scenario.max_relative_speed,
-            measurement_margin=10.0 * scenario.sigma_meas,
+            measurement_margin=10.0
+            * scenario.sensor.noise_scale(scenario.sigma_meas, math.hypot(*scenario.workspace)),
+            flags=scenario.sensor.can_miss,
         )
 
     @property
     def size(self) -> int:
-        """Length of the vector: 6 + 2M + 4(N-1)."""
-        return 6 + 2 * self.n_obstacles + 4 * (self.n_robots - 1)
+        """Length of the vector: 6 + 2M + 4(N-1), + M with flags."""
+        flags = self.n_obstacles if self.flags else 0
+        return 6 + 2 * self.n_obstacles + 4 * (self.n_robots - 1) + flags
 
     @cached_property
     def _others(self) -> np.ndarray:
@@ -96,6 +104,8 @@ class ObservationLayout:
         high = pos_hi + vel_hi + pos_hi + [w + g, h + g] * self.n_obstacles
         low += (pos_lo + vel_lo) * (self.n_robots - 1)
         high += (pos_hi + vel_hi) * (self.n_robots - 1)
+        if self.flags:
+            low, high = low + [0.0] * self.n_obstacles, high + [1.0] * self.n_obstacles
         return np.array(low, dtype=np.float32), np.array(high, dtype=np.float32)
 
     def space(self) -> spaces.Box:
@@ -109,10 +119,12 @@ class ObservationLayout:
         velocities: np.ndarray,
         goals: np.ndarray,
         measurements: np.ndarray,
+        measured: np.ndarray | None = None,
     ) -> np.ndarray:
         """Every robot's observation at once: (N, size) float32.
 
-        ``positions``, ``velocities``, ``goals``: (N, 2); ``measurements``: (N, M, 2).
+        ``positions``, ``velocities``, ``goals``: (N, 2); ``measurements``: (N, M, 2);
+        ``measured``: (N, M) bool, needed with flags (ignored without).
         """
         n, m = self.n_robots, self.n_obstacles
         others = np.concatenate([positions[self._others], velocities[self._others]], axis=2)
@@ -123,6 +135,10 @@ class ObservationLayout:
             measurements.reshape(n, 2 * m),
             others.reshape(n, -1),
         ]
+        if self.flags:
+            if measured is None:
+                raise ValueError("this layout has measured flags: pass measured (N, M)")
+            parts.append(np.asarray(measured, dtype=float).reshape(n, m))
         vectors = np.concatenate(parts, axis=1).astype(np.float32)
         return np.clip(vectors, *self.bounds, out=vectors)
 
@@ -137,7 +153,12 @@ class ObservationLayout:
         lead = obs.shape[:-1]
         m2 = 6 + 2 * self.n_obstacles
         meas = obs[..., 6:m2].reshape(*lead, self.n_obstacles, 2)
-        others = obs[..., m2:].reshape(*lead, self.n_robots - 1, 4)
+        m4 = m2 + 4 * (self.n_robots - 1)
+        others = obs[..., m2:m4].reshape(*lead, self.n_robots - 1, 4)
+        if self.flags:
+            measured = obs[..., m4:] > 0.5
+        else:
+            measured = np.ones((*lead, self.n_obstacles), dtype=bool)
         return Observation(
             position=obs[..., 0:2],
             velocity=obs[..., 2:4],
@@ -145,4 +166,5 @@ class ObservationLayout:
             obstacle_measurements=meas,
             other_positions=others[..., 0:2],
             other_velocities=others[..., 2:4],
+            measured=measured,
         )

@@ -16,6 +16,7 @@ from typing import Any
 from riskenv.scenarios.patterns import CirclePlacement, CrossingPlacement, LanesPlacement
 from riskenv.scenarios.placement import RandomPlacement
 from riskenv.scenarios.scenario import Scenario, field_names
+from riskenv.scenarios.sensor import SensorConfig
 
 _PRESETS: dict[str, Callable[[], Scenario]] = {}
 _FAMILIES: dict[str, tuple[re.Pattern[str], Callable[..., Scenario]]] = {}
@@ -117,6 +118,8 @@ def _origin(scenario: Scenario) -> tuple[str, Scenario]:
 
 
 def _shown(value: Any) -> str:
+    if isinstance(value, SensorConfig):
+        return value.label()
     if isinstance(value, tuple):
         return "(" + ",".join(_shown(v) for v in value) + ")"
     return value if isinstance(value, str) else repr(value)
@@ -159,6 +162,23 @@ def _paper(n_robots: int, n_obstacles: int) -> Callable[[], Scenario]:
 register("paper-3r2o", _paper(3, 2))
 register("paper-5r2o", _paper(5, 2))
 register("paper-5r4o", _paper(5, 4))
+
+RANGE_BEARING = SensorConfig(
+    model="range_bearing", sigma_range=0.1, sigma_range_per_m=0.05, sigma_bearing=0.05
+)
+"""The range–bearing sensor of the ``-rb`` and ``-lidar`` presets (docs/sensing.md)."""
+LIDAR = dataclasses.replace(
+    RANGE_BEARING, max_range=4.0, occlusion=True, p_miss=0.1, latency_steps=1
+)
+"""A lidar-like sensor: range–bearing noise, 4 m range, occlusion, 10% misses, 1 step late."""
+register(
+    "paper-5r4o-rb",
+    lambda: dataclasses.replace(_paper(5, 4)(), name="paper-5r4o-rb", sensor=RANGE_BEARING),
+)
+register(
+    "paper-5r4o-lidar",
+    lambda: dataclasses.replace(_paper(5, 4)(), name="paper-5r4o-lidar", sensor=LIDAR),
+)
 register(
     "circle-8",
     lambda: Scenario(

@@ -14,6 +14,7 @@ from typing import Any
 
 from riskenv.checks import is_integer, is_number
 from riskenv.scenarios.placement import Placement, RandomPlacement
+from riskenv.scenarios.sensor import SensorConfig, sensor_config
 
 MAX_STEPS_CEILING = 1_000_000
 """The largest ``max_steps``: the recorder keeps every step of an episode in memory
@@ -67,6 +68,9 @@ class Scenario:
         physics_substeps: physics sub-steps per Δt; enough that no disc moves more than
             a robot radius relative to another in one sub-step (checked).
         seed: the seed evaluations use by default (the paper's runs use 7).
+        sensor: how robots measure obstacles (:class:`~riskenv.scenarios.sensor.SensorConfig`,
+            or a mapping of its keys); the default is the paper's Gaussian noise with
+            ``sigma_meas``, every obstacle measured at every step.
 
     Ranges, checked at construction (``ValueError`` naming the field, the value and
     the range), which keep the world meaningful and every number finite:
@@ -77,7 +81,7 @@ class Scenario:
     ``obstacle_speed`` inside [0, ``obstacle_max_speed``]; ``sigma_meas`` in [0, 10³] m;
     ``goal_tolerance`` in (0, 10³] m; ``max_steps`` 1–:data:`MAX_STEPS_CEILING`;
     ``physics_substeps`` 1–:data:`MAX_SUBSTEPS` (and enough, see above); ``seed``
-    0–2⁶³−1.
+    0–2⁶³−1; ``sensor.latency_steps`` below ``max_steps``.
     """
 
     name: str = "custom"
@@ -97,8 +101,10 @@ class Scenario:
     max_steps: int = 300
     physics_substeps: int = 8
     seed: int = 7
+    sensor: SensorConfig = field(default_factory=SensorConfig)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "sensor", sensor_config(self.sensor))
         name_ok = isinstance(self.name, str) and 0 < len(self.name) <= 200
         name_ok = name_ok and self.name.isprintable()
         _require(name_ok, "name", self.name, "a string of 1 to 200 printable characters")
@@ -107,6 +113,11 @@ class Scenario:
             ok = is_integer(value) and low <= value <= high
             _require(ok, key, value, f"an integer in [{low}, {high}]")
             object.__setattr__(self, key, int(value))
+        if self.sensor.latency_steps >= self.max_steps:
+            raise ValueError(
+                f"scenario sensor latency_steps must be below max_steps {self.max_steps}, "
+                f"got {self.sensor.latency_steps}"
+            )
         for key, (low, high, open_low) in NUMBER_RANGES.items():
             value = getattr(self, key)
             ok = is_number(value) and (value > low if open_low else value >= low) and value <= high

@@ -19,7 +19,7 @@ from riskenv.scenarios.scenario import Scenario
 from riskenv.sim.metrics import EpisodeRecorder
 from riskenv.sim.obstacles import obstacle_motion
 from riskenv.sim.render import Frame
-from riskenv.sim.sensing import measure
+from riskenv.sim.sensing import Sensor
 from riskenv.sim.world import CollisionEvent, World
 
 
@@ -41,6 +41,9 @@ class Simulation:
         self.scenario = scenario
         self.recorder = EpisodeRecorder(scenario.dt)
         self.world: World | None = None
+        self.sensor = Sensor(
+            scenario.sensor, scenario.sigma_meas, scenario.robot_radius, scenario.obstacle_radius
+        )
 
     def close(self) -> None:
         """Release the physics of the last episode, if any (:meth:`World.close`): its
@@ -67,8 +70,18 @@ class Simulation:
         self.distance = np.hypot(*(self.positions - self.goals).T)
         self.active = np.ones(sc.n_robots, dtype=bool)
         truth = self.world.obstacle_positions()
-        self.measurements = measure(truth, sc.n_robots, sc.sigma_meas, self._sensing)
+        self.sensor.reset(self.positions, truth, self._sensing)
         self.recorder.reset(self.positions, truth, self.goals)
+
+    @property
+    def measurements(self) -> np.ndarray:
+        """(N, M, 2) each robot's last delivered measurement of each obstacle (m)."""
+        return self.sensor.measurements
+
+    @property
+    def measured(self) -> np.ndarray:
+        """(N, M) bool: which of :attr:`measurements` were delivered this step."""
+        return self.sensor.measured
 
     @property
     def obstacle_velocities(self) -> np.ndarray:
@@ -104,7 +117,7 @@ class Simulation:
         self.active &= ~arrived
         self.velocities[~self.active] = 0.0  # a parked robot is a still disc from now on
         truth = world.obstacle_positions()
-        self.measurements = measure(truth, sc.n_robots, sc.sigma_meas, self._sensing)
+        self.sensor.observe(positions, truth)
         self.recorder.record(positions, truth, arrived, events, manoeuvres)
         return StepResult(arrived, world.touched(), before, self.distance.copy(), events)
 
