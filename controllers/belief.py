@@ -1,6 +1,7 @@
 """Per-robot obstacle belief: one constant-velocity Kalman filter per obstacle (paper §3.3).
 
-State s = [x, y, vx, vy]ᵀ, transition F(Δt), H = [I 0], R = σ_meas² I and a diagonal
+State s = [x, y, vx, vy]ᵀ, transition F(Δt), H = [I 0], R from the sensor (σ_meas² I for
+the paper's, :mod:`controllers.measurement`) and a diagonal
 Q = diag(q_pos², q_pos², q_vel², q_vel²). Arrays at this boundary are (M, 2) / (M, 2, 2);
 filterpy's column vectors stay inside. ``predict(N)`` propagates without updates for the
 MPC horizon: μ_{k+i} = F^i μ_k, Σ_{k+i} = F Σ_{k+i-1} Fᵀ + Q.
@@ -9,8 +10,6 @@ MPC horizon: μ_{k+i} = F^i μ_k, Σ_{k+i} = F Σ_{k+i-1} Fᵀ + Q.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
@@ -18,93 +17,14 @@ from numpy.typing import ArrayLike
 from scipy.stats import chi2
 
 from controllers import kalman as batch
+from controllers.belief_config import KALMANS, MODELS, BeliefConfig, KnownWorld, belief_config
+from controllers.measurement import MeasurementModel, ObserverHistory
 from controllers.motion import constant_velocity_model, reflected_step
 from riskenv import Scenario
-from riskenv.checks import from_fields, is_integer, is_number
+from riskenv.checks import is_integer, is_number
+from riskenv.scenarios.sensor import SensorConfig
 
-MODELS = ("reflect", "cv")
-"""Belief models: ``"reflect"`` knows the walls and the speed cap (:mod:`controllers.motion`);
-``"cv"`` is the paper's plain constant-velocity filter (§3.3)."""
-KALMANS = ("batched", "filterpy")
-"""How the belief runs its M filters: ``"batched"``, one numpy/numba step over all of
-them (:mod:`controllers.kalman`); ``"filterpy"``, a ``KalmanFilter`` each (the
-reference, equal to 1e-12: ``tests/test_belief.py``)."""
-
-
-@dataclass(frozen=True)
-class BeliefConfig:
-    """The belief's motion model, process noise and prior (the paper is silent on them).
-
-    Attributes:
-        model: ``"reflect"`` (default): constant velocity reflected at the known walls
-            the way obstacles bounce, capped at the known speed limit, and widened after
-            an improbable innovation (a manoeuvre: a push, a contact); ``"cv"``: the
-            paper's constant-velocity Kalman filter, exactly as in §3.3.
-        position_noise: q_pos, std of the extra position process noise in m per step;
-            ``None``: 0.02 for ``"cv"`` (it covers what that model omits: bounces and
-            contacts), 0 for ``"reflect"``, whose process noise is the obstacles' own
-            velocity noise carried into the position (Q = q_vel²·[Δt², Δt; Δt, 1] per axis).
-        velocity_noise: q_vel, std of the velocity process noise in m/s per step;
-            ``None`` takes the scenario's ``obstacle_velocity_noise`` (the true model).
-        initial_speed_std: prior std of each velocity component at the first
-            measurement in m/s; ``None``: for ``"cv"`` the scenario's
-            ``obstacle_max_speed`` (the paper's filter as it was); for ``"reflect"``
-            sqrt(E[s²]/2) with s uniform in the scenario's ``obstacle_speed``: an
-            isotropic prior whose E|v|² is that of the obstacles' initial speeds, so
-            that a start disc is as large as their speeds warrant and no larger.
-        manoeuvre_noise: for ``"reflect"``, the velocity std (m/s) added to a step whose
-            innovation is improbable (a manoeuvre the model does not know).
-        innovation_gate: for ``"reflect"``, a step is a manoeuvre when its normalised
-            innovation yᵀS⁻¹y exceeds the χ²₂ quantile 1 − ``innovation_gate``.
-        kalman: one of ``KALMANS``: ``"batched"`` (default: the same numbers, about
-            10× faster at 50 obstacles) or ``"filterpy"`` (one filter per obstacle).
-    """
-
-    model: str = "reflect"
-    position_noise: float | None = None
-    velocity_noise: float | None = None
-    initial_speed_std: float | None = None
-    manoeuvre_noise: float = 0.3
-    innovation_gate: float = 0.001
-    kalman: str = "batched"
-
-    def __post_init__(self) -> None:
-        if self.model not in MODELS:
-            raise ValueError(f"BeliefConfig model must be one of {MODELS}, got {self.model!r}")
-        if self.kalman not in KALMANS:
-            raise ValueError(f"BeliefConfig kalman must be one of {KALMANS}, got {self.kalman!r}")
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name in ("model", "kalman") or value is None:
-                continue
-            if not _non_negative(value):
-                raise ValueError(f"BeliefConfig {f.name} must be a number >= 0, got {value!r}")
-        if not self.innovation_gate < 1:
-            raise ValueError(
-                f"BeliefConfig innovation_gate must lie in [0, 1), got {self.innovation_gate!r}"
-            )
-
-
-def belief_config(value: object, owner: str) -> BeliefConfig:
-    """``value`` as a :class:`BeliefConfig`: one itself, or a mapping of its fields (as
-    ``--option 'belief={model="cv"}'`` gives); else ``ValueError`` naming ``owner``."""
-    if isinstance(value, BeliefConfig):
-        return value
-    if isinstance(value, Mapping):
-        return from_fields(value, BeliefConfig, f"{owner} belief")
-    raise ValueError(
-        f"{owner} belief must be a BeliefConfig or a mapping of its fields, got {value!r}"
-    )
-
-
-@dataclass(frozen=True)
-class KnownWorld:
-    """What the ``"reflect"`` belief knows of the world from the scenario (prior
-    knowledge, not ground truth): the walls, the obstacles' radius and speed cap."""
-
-    workspace: tuple[float, float]
-    radius: float
-    max_speed: float
+__all__ = ["KALMANS", "MODELS", "BeliefConfig", "KnownWorld", "ObstacleBelief", "belief_config"]
 
 
 def _non_negative(value: object) -> bool:
@@ -112,16 +32,22 @@ def _non_negative(value: object) -> bool:
 
 
 class ObstacleBelief:
-    """One robot's belief over M obstacles: a filterpy ``KalmanFilter`` per obstacle.
+    """One robot's belief over M obstacles: a Kalman filter per obstacle (paper §3.3).
 
-    The first :meth:`update` initialises each filter from its measurement z:
-    x = [z, 0, 0], P = diag(σ_meas², σ_meas², s², s²) with s = ``initial_speed_std``
-    (the obstacle is assumed still, with a speed uncertainty as large as its speed).
-    Later updates run a time update, then filterpy's ``update(z)``. Without ``world``
-    the time update is the paper's ``predict()`` with (F, Q); with it, the step of
+    A track starts at an obstacle's first measurement z: x = [z, 0, 0],
+    P = diag(R, s², s²) with R the measurement covariance and s = ``initial_speed_std``
+    (the obstacle is assumed still, with a speed uncertainty as large as its speed);
+    until then its state is NaN. Each later :meth:`update` runs a time update of every
+    track, then filterpy's ``update(z)`` for those measured this step; an unmeasured
+    one is predicted only, so its covariance grows. Without ``world`` the time update
+    is the paper's ``predict()`` with (F, Q); with it, the step of
     :func:`controllers.motion.reflected_step` (walls, speed cap), and a step whose
     normalised innovation exceeds ``nis_limit`` is redone with the velocity noise
-    raised by ``manoeuvre_noise``. Build it with :meth:`from_scenario`.
+    raised by ``manoeuvre_noise``. R comes from the sensor
+    (:class:`~controllers.measurement.MeasurementModel`). With a latency of L steps
+    the filters run at the time the measurements were taken, t − L, and
+    :attr:`state` and :meth:`predict` carry them L steps forward to now. Build it with
+    :meth:`from_scenario`.
 
     Args:
         n_obstacles: M >= 0.
@@ -132,6 +58,7 @@ class ObstacleBelief:
         manoeuvre_noise: m/s; nis_limit: yᵀS⁻¹y above which a step is a manoeuvre.
         kalman: ``"batched"`` (stacked arrays, :mod:`controllers.kalman`) or
             ``"filterpy"`` (a ``KalmanFilter`` per obstacle, the reference).
+        sensor: the scenario's sensor; ``None``: the Gaussian one with ``sigma_meas``.
     """
 
     def __init__(
@@ -147,6 +74,7 @@ class ObstacleBelief:
         manoeuvre_noise: float = 0.0,
         nis_limit: float = math.inf,
         kalman: str = "batched",
+        sensor: SensorConfig | None = None,
     ) -> None:
         if not (is_integer(n_obstacles) and n_obstacles >= 0):
             raise ValueError(f"n_obstacles must be an integer >= 0, got {n_obstacles!r}")
@@ -173,23 +101,24 @@ class ObstacleBelief:
         self.F, self.Q = constant_velocity_model(self.dt, position_noise, velocity_noise)
         if world is not None:  # its time update is reflected_step's, not F and Q
             self._walls = np.asarray(world.workspace, dtype=float)
-        s2, v2 = self.sigma_meas**2, self.initial_speed_std**2
-        self._P0 = np.diag([s2, s2, v2, v2])  # the prior of a first measurement
+        self.sensing = MeasurementModel(sensor or SensorConfig(), self.sigma_meas)
+        self.latency = self.sensing.sensor.latency_steps
+        self._observers = ObserverHistory(self.latency)
+        self._v2 = self.initial_speed_std**2  # the velocity prior of a first measurement
         self._manoeuvre_q = math.hypot(self.velocity_noise, self.manoeuvre_noise)
         self.H = np.hstack([np.eye(2), np.zeros((2, 2))])
         self.R = self.sigma_meas**2 * np.eye(2)
         self.kalman = kalman
-        self._filters: list[KalmanFilter] = []
-        self._x, self._P = np.empty((0, 4)), np.empty((0, 4, 4))  # "batched": the states
-        self._initialised = False
         self.manoeuvres = 0  # steps redone with the manoeuvre noise, since construction
+        self.reset()
 
     @classmethod
     def from_scenario(
         cls, scenario: Scenario, config: BeliefConfig | None = None
     ) -> ObstacleBelief:
-        """The belief for ``scenario``'s obstacles: Δt, σ_meas, M, and for ``"reflect"``
-        the walls, radius and speed cap, from it; defaults as :class:`BeliefConfig` says."""
+        """The belief for ``scenario``'s obstacles: Δt, σ_meas, the sensor, M, and for
+        ``"reflect"`` the walls, radius and speed cap, from it; defaults as
+        :class:`BeliefConfig` says."""
         config = config if config is not None else BeliefConfig()
         cv = config.model == "cv"
         q_pos = config.position_noise
@@ -215,66 +144,115 @@ class ObstacleBelief:
             if cv or not config.innovation_gate
             else float(chi2.isf(config.innovation_gate, 2)),
             kalman=config.kalman,
+            sensor=scenario.sensor,
         )
 
     @property
     def initialised(self) -> bool:
-        """Whether a first measurement has been received since construction or reset."""
+        """Whether :meth:`update` has run since construction or reset."""
         return self._initialised
 
+    @property
+    def tracked(self) -> np.ndarray:
+        """(M,) bool: which obstacles have been measured at least once (have a track)."""
+        return self._tracked.copy()
+
     def reset(self) -> None:
-        """Forget everything; the next :meth:`update` initialises again."""
-        self._filters = []
-        self._x, self._P = np.empty((0, 4)), np.empty((0, 4, 4))
+        """Forget everything; every track starts again at its next measurement."""
+        m = self.n_obstacles
+        self._filters: list[KalmanFilter | None] = [None] * m
+        self._x, self._P = np.full((m, 4), np.nan), np.full((m, 4, 4), np.nan)
+        self._tracked = np.zeros(m, dtype=bool)
+        self._observers.reset()
         self._initialised = False
 
-    def update(self, measurements: ArrayLike) -> None:
-        """Fuse this step's measurement z_j of every obstacle, shape (M, 2) in m."""
+    def update(
+        self,
+        measurements: ArrayLike,
+        measured: ArrayLike | None = None,
+        observer: ArrayLike | None = None,
+    ) -> None:
+        """Fuse this step's measurements z_j (M, 2) m of the obstacles flagged in
+        ``measured`` (M,) bool (``None``: all); ``observer`` (2,) is the robot's own
+        position now, needed by a range–bearing sensor."""
         z = self._checked(measurements)
-        if not self._initialised:
-            if self.kalman == "batched":  # the prior of _new_filter, stacked
-                self._x = np.hstack([z, np.zeros_like(z)])
-                self._P = np.broadcast_to(self._P0, (len(z), 4, 4)).copy()
-            else:
-                self._filters = [self._new_filter(zj) for zj in z]
-            self._initialised = True
-            return
+        seen = self._mask(measured)
+        if observer is None and self.sensing.needs_observer:
+            raise ValueError("a range_bearing sensor's belief needs observer, the robot's position")
+        origin = self._observers.push(observer)
+        self._initialised = True
         if self.kalman == "batched":
-            self._x, self._P = self._batched_update(z)
-            return
+            self._batched_update(z, seen, origin)
+        else:
+            self._filterpy_update(z, seen, origin)
+        self._tracked |= seen
+
+    def _prior(self, x: np.ndarray, P: np.ndarray, q_vel: float) -> tuple[np.ndarray, np.ndarray]:
+        """One time update of (K, 4) means and (K, 4, 4) covariances."""
         if self.world is None:
-            for kf, zj in zip(self._filters, z, strict=True):
+            return batch.predict(x, P, self.F, self.Q)
+        return self._step(x, P, q_vel)
+
+    def _batched_update(self, z: np.ndarray, seen: np.ndarray, origin: np.ndarray | None) -> None:
+        """The time update of every track, the measurement update of the measured ones
+        and the start of new tracks, over the stacked filters."""
+        tracked, H = self._tracked, self.H
+        if tracked.any():
+            x, P = self._x[tracked], self._P[tracked]
+            self._x[tracked], self._P[tracked] = self._prior(x, P, self.velocity_noise)
+            fuse = seen[tracked]
+            if fuse.any():
+                idx = np.flatnonzero(tracked)[fuse]
+                R = self.sensing.covariances(self._x[idx, :2], origin)
+                x_post, P_post, nis = batch.update(self._x[idx], self._P[idx], z[idx], H, R)
+                redo = nis > self.nis_limit  # manoeuvres: redone, widened
+                if redo.any():
+                    self.manoeuvres += int(redo.sum())
+                    prior = self._step(x[fuse][redo], P[fuse][redo], self._manoeuvre_q)
+                    x_post[redo], P_post[redo], _ = batch.update(*prior, z[idx][redo], H, R[redo])
+                self._x[idx], self._P[idx] = x_post, P_post
+        new = seen & ~tracked
+        if new.any():
+            self._x[new], self._P[new] = self._first(z[new], origin)
+
+    def _first(self, z: np.ndarray, origin: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The prior of tracks that start at measurements z (K, 2)."""
+        P = np.zeros((len(z), 4, 4))
+        P[:, :2, :2] = self.sensing.covariances(z, origin)
+        P[:, 2, 2] = P[:, 3, 3] = self._v2
+        return np.hstack([z, np.zeros_like(z)]), P
+
+    def _filterpy_update(self, z: np.ndarray, seen: np.ndarray, origin: np.ndarray | None) -> None:
+        """:meth:`_batched_update` with a filterpy ``KalmanFilter`` per obstacle."""
+        x, P = self._stacked()
+        for j in range(self.n_obstacles):
+            kf = self._filters[j]
+            if kf is None:
+                if seen[j]:
+                    self._filters[j] = self._new_filter(z[j], origin)
+                continue
+            if self.world is None:
                 kf.predict()
-                kf.update(zj.reshape(2, 1))
-            return
-        x, P = self.state, self.state_covariance
-        prior = self._step(x, P, self.velocity_noise)
-        for j, (kf, zj) in enumerate(zip(self._filters, z, strict=True)):
-            kf.x, kf.P = prior[0][j].reshape(4, 1), prior[1][j].copy()
-            kf.update(zj.reshape(2, 1))
-            if kf.mahalanobis**2 > self.nis_limit:  # a manoeuvre: redo it, widened
-                self.manoeuvres += 1
+            else:
+                prior = self._step(x[j : j + 1], P[j : j + 1], self.velocity_noise)
+                kf.x, kf.P = prior[0][0].reshape(4, 1), prior[1][0].copy()
+            if not seen[j]:
+                continue
+            R = self.sensing.covariances(kf.x[:2, 0][None], origin)[0]
+            kf.update(z[j].reshape(2, 1), R=R)
+            if self.world is not None and kf.mahalanobis**2 > self.nis_limit:
+                self.manoeuvres += 1  # a manoeuvre: redo it, widened
                 xm, Pm = self._step(x[j : j + 1], P[j : j + 1], self._manoeuvre_q)
                 kf.x, kf.P = xm[0].reshape(4, 1), Pm[0]
-                kf.update(zj.reshape(2, 1))
-
-    def _batched_update(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`update`'s filterpy loop as one step over the stacked filters."""
-        x, P, H, R = self._x, self._P, self.H, self.R
-        if self.world is None:
-            return batch.update(*batch.predict(x, P, self.F, self.Q), z, H, R)[:2]
-        x_post, P_post, nis = batch.update(*self._step(x, P, self.velocity_noise), z, H, R)
-        redo = nis > self.nis_limit  # manoeuvres: redone, widened
-        if redo.any():
-            self.manoeuvres += int(redo.sum())
-            prior = self._step(x[redo], P[redo], self._manoeuvre_q)
-            x_post[redo], P_post[redo], _ = batch.update(*prior, z[redo], H, R)
-        return x_post, P_post
+                kf.update(z[j].reshape(2, 1), R=R)
 
     def _stacked(self) -> tuple[np.ndarray, np.ndarray]:
-        """The filters' means (M, 4) and covariances (M, 4, 4)."""
-        x = np.array([kf.x[:, 0] for kf in self._filters]).reshape(self.n_obstacles, 4)
-        return x, np.array([kf.P for kf in self._filters]).reshape(self.n_obstacles, 4, 4)
+        """The filters' means (M, 4) and covariances (M, 4, 4), NaN without a track."""
+        x, P = np.full((self.n_obstacles, 4), np.nan), np.full((self.n_obstacles, 4, 4), np.nan)
+        for j, kf in enumerate(self._filters):
+            if kf is not None:
+                x[j], P[j] = kf.x[:, 0], kf.P
+        return x, P
 
     def _step(self, x: np.ndarray, P: np.ndarray, q_vel: float) -> tuple[np.ndarray, np.ndarray]:
         """The reflecting time update of (M, 4) means and (M, 4, 4) covariances
@@ -298,28 +276,45 @@ class ObstacleBelief:
             raise ValueError(f"measurements must be finite, got {z[j].tolist()} for obstacle {j}")
         return z
 
-    def _new_filter(self, z: np.ndarray) -> KalmanFilter:
+    def _mask(self, measured: ArrayLike | None) -> np.ndarray:
+        if measured is None:
+            return np.ones(self.n_obstacles, dtype=bool)
+        seen = np.asarray(measured)
+        if seen.shape != (self.n_obstacles,) or seen.dtype != bool:
+            raise ValueError(
+                f"measured must be a bool array of shape ({self.n_obstacles},), got "
+                f"{seen.dtype} {seen.shape}"
+            )
+        return seen
+
+    def _new_filter(self, z: np.ndarray, origin: np.ndarray | None) -> KalmanFilter:
         kf = KalmanFilter(dim_x=4, dim_z=2)
         kf.F, kf.H, kf.Q, kf.R = self.F.copy(), self.H.copy(), self.Q.copy(), self.R.copy()
-        kf.x = np.array([[z[0]], [z[1]], [0.0], [0.0]])
-        kf.P = self._P0.copy()
+        x, P = self._first(z[None], origin)
+        kf.x, kf.P = x[0].reshape(4, 1), P[0]
         return kf
 
     def _require_initialised(self) -> None:
         if not self._initialised:
             raise RuntimeError("the belief has no measurement yet: call update(measurements)")
 
+    def _now(self) -> tuple[np.ndarray, np.ndarray]:
+        """The filters carried from the measurements' time t − L to now, t."""
+        self._require_initialised()
+        x, P = (self._x.copy(), self._P.copy()) if self.kalman == "batched" else self._stacked()
+        for _ in range(self.latency):
+            x, P = self._prior(x, P, self.velocity_noise)
+        return x, P
+
     @property
     def state(self) -> np.ndarray:
-        """Full state means [x, y, vx, vy], shape (M, 4)."""
-        self._require_initialised()
-        return self._x.copy() if self.kalman == "batched" else self._stacked()[0]
+        """Full state means [x, y, vx, vy] now, shape (M, 4) (NaN rows: no track yet)."""
+        return self._now()[0]
 
     @property
     def state_covariance(self) -> np.ndarray:
-        """Full state covariances, shape (M, 4, 4)."""
-        self._require_initialised()
-        return self._P.copy() if self.kalman == "batched" else self._stacked()[1]
+        """Full state covariances now, shape (M, 4, 4)."""
+        return self._now()[1]
 
     @property
     def mean(self) -> np.ndarray:
@@ -340,12 +335,13 @@ class ObstacleBelief:
         """Open-loop prediction over the horizon N without touching the filters (paper §3.3).
 
         Returns position means (N, M, 2) and position covariances (N, M, 2, 2) for
-        i = 1 … N: without ``world`` μ_{k+i} = F^i μ_k, Σ_{k+i} = F Σ_{k+i-1} Fᵀ + Q;
-        with it, N reflecting steps (:func:`controllers.motion.reflected_step`).
+        i = 1 … N after now: without ``world`` μ_{k+i} = F^i μ_k, Σ_{k+i} = F Σ_{k+i-1} Fᵀ
+        + Q; with it, N reflecting steps (:func:`controllers.motion.reflected_step`).
+        NaN for obstacles without a track.
         """
         if not (is_integer(horizon) and horizon >= 1):
             raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
-        x, P = self.state, self.state_covariance
+        x, P = self._now()
         if self.world is not None and self.kalman == "batched":
             w = self.world
             return batch.reflected_predict(
@@ -355,9 +351,6 @@ class ObstacleBelief:
         means = np.empty((horizon, self.n_obstacles, 2))
         covs = np.empty((horizon, self.n_obstacles, 2, 2))
         for i in range(horizon):
-            if self.world is None:
-                x, P = batch.predict(x, P, self.F, self.Q)
-            else:
-                x, P = self._step(x, P, self.velocity_noise)
+            x, P = self._prior(x, P, self.velocity_noise)
             means[i], covs[i] = x[:, :2], P[:, :2, :2]
         return means, covs

@@ -33,15 +33,18 @@ def update(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The measurement update of every filter with its position z (M, 2): filterpy's
     ``KalmanFilter.update(z)``, the Joseph form P ← (I − KH) P (I − KH)ᵀ + K R Kᵀ, one
-    compiled loop. Returns new x, P and the normalised innovation squared yᵀS⁻¹y (M,)
-    (filterpy's ``mahalanobis`` squared)."""
+    compiled loop. ``R`` is one (2, 2) for every filter or one per filter (M, 2, 2).
+    Returns new x, P and the normalised innovation squared yᵀS⁻¹y (M,) (filterpy's
+    ``mahalanobis`` squared)."""
     z = np.asarray(z, dtype=float)
-    if z.ndim != 2 or z.shape[1] != 2 or np.shape(H)[0] != 2 or np.shape(R) != (2, 2):
-        raise ValueError(f"update takes z (M, 2), H (2, n), R (2, 2), got {z.shape}, "
-                         f"{np.shape(H)}, {np.shape(R)}")  # fmt: skip
+    shape_ok = np.shape(R) in ((2, 2), (len(z), 2, 2))
+    if z.ndim != 2 or z.shape[1] != 2 or np.shape(H)[0] != 2 or not shape_ok:
+        raise ValueError(f"update takes z (M, 2), H (2, n), R (2, 2) or (M, 2, 2), got "
+                         f"{z.shape}, {np.shape(H)}, {np.shape(R)}")  # fmt: skip
+    R = np.ascontiguousarray(np.broadcast_to(np.asarray(R, dtype=float), (len(z), 2, 2)))
     return _update_kernel(
         np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(P, dtype=float),
-        np.ascontiguousarray(z), np.asarray(H, dtype=float), np.asarray(R, dtype=float),
+        np.ascontiguousarray(z), np.asarray(H, dtype=float), R,
     )  # fmt: skip
 
 
@@ -67,7 +70,7 @@ def _update_kernel(x, P, z, H, R):
                 PHT[r, a] = _dot(P[j, r], H[a])
         for a in range(2):
             for c in range(2):
-                S[a, c] = _dot(H[a], PHT[:, c]) + R[a, c]
+                S[a, c] = _dot(H[a], PHT[:, c]) + R[j, a, c]
         det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
         SI[0, 0], SI[0, 1], SI[1, 0], SI[1, 1] = (
             S[1, 1] / det,
@@ -92,7 +95,7 @@ def _update_kernel(x, P, z, H, R):
             for c in range(n):
                 krk = 0.0
                 for a in range(2):
-                    krk += K[r, a] * (R[a, 0] * K[c, 0] + R[a, 1] * K[c, 1])
+                    krk += K[r, a] * (R[j, a, 0] * K[c, 0] + R[j, a, 1] * K[c, 1])
                 P_out[j, r, c] = _dot(tmp[r], IKH[c]) + krk
     return x_out, P_out, nis
 

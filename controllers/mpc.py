@@ -274,11 +274,14 @@ class RiskBoundedMPC:
 
     def _problem(self, i: int, seen: Any, planned: set[int]) -> PlanningProblem:
         belief = self._beliefs[i]
-        belief.update(seen.obstacle_measurements)
+        belief.update(seen.obstacle_measurements, seen.measured, seen.position)
         n_steps = self.config.horizon
-        if belief.n_obstacles:
+        tracked = belief.tracked  # an obstacle never measured yet has no track: left out
+        if tracked.any():
             means, covs = belief.predict(n_steps)
             self._predictions[f"robot_{i}"] = (means, covs)
+            if not tracked.all():
+                means, covs = means[:, tracked], covs[:, tracked]
             r_safe, metric = self._inflate(covs)
         else:
             means, r_safe, metric = np.empty((n_steps, 0, 2)), np.empty((n_steps, 0)), None

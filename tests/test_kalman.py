@@ -122,6 +122,7 @@ def test_an_unknown_kalman_engine_is_named():
 
 def test_update_takes_positions_only_and_says_so():
     with pytest.raises(
-        ValueError, match=re.escape("update takes z (M, 2), H (2, n), R (2, 2), got (3, 3)")
+        ValueError,
+        match=re.escape("update takes z (M, 2), H (2, n), R (2, 2) or (M, 2, 2), got (3, 3)"),
     ):
         kalman.update(np.zeros((3, 4)), np.zeros((3, 4, 4)), np.zeros((3, 3)), H, np.eye(2))

@@ -248,8 +248,8 @@ class FeatureEncoder:
             if belief is None:
                 belief = ObstacleBelief.from_scenario(sc, self.config.belief)
                 self._beliefs[robot] = belief
-            belief.update(seen.obstacle_measurements)
-            state = belief.state
+            belief.update(seen.obstacle_measurements, seen.measured, seen.position)
+            state = belief.state[belief.tracked]  # an obstacle never measured: not a row
             mean, vel = state[:, :2], state[:, 2:]
         else:
             mean = vel = np.zeros((0, 2))

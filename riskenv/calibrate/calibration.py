@@ -43,7 +43,7 @@ from riskenv.episodes.records import EpisodeOutcome, EpisodeTask
 from riskenv.evaluate.arguments import alpha_arg, count_arg, setting_arg, settings
 from riskenv.results.files import atomic_write, csv_line, machine_meta, write_json
 from riskenv.scenarios import presets as scenarios
-from riskenv.scenarios.scenario import Scenario
+from riskenv.scenarios.scenario import Scenario, unknown_fields
 from riskenv.sim.obstacles import MANOEUVRES
 from riskenv.sweep.file import PolicyEntry
 
@@ -122,6 +122,7 @@ def run(
     episodes: int = 100,
     *,
     options: dict[str, Any] | None = None,
+    overrides: dict[str, Any] | None = None,
     workers: int | None = None,
     backend: str = "local",
     address: str | None = None,
@@ -139,6 +140,13 @@ def run(
     sc = scenarios.get(scenario) if isinstance(scenario, str) else scenario
     if not isinstance(sc, Scenario):
         raise ValueError(f"scenario must be a name or a Scenario, got {scenario!r}")
+    if overrides:
+        unknown = unknown_fields(overrides, "--set field")
+        if unknown:
+            raise ValueError(unknown)
+        if "name" in overrides:
+            raise ValueError("--set name: a scenario's name follows from its settings")
+        sc = scenarios.overridden(sc, overrides)
     _check(policies, alphas, sc)
     for key in options or {}:
         if key == "alpha":
@@ -308,6 +316,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="a policy option (repeatable), for the policies "
         "that take it, e.g. --option 'belief={model=\"cv\"}' for the paper's filter",
     )
+    p.add_argument(
+        "--set",
+        action="append",
+        type=setting_arg("--set"),
+        metavar="FIELD=VALUE",
+        dest="settings",
+        help="set a Scenario field (repeatable), as in riskenv.evaluate, e.g. "
+        "--set 'sensor={model=\"range_bearing\", p_miss=0.1}'",
+    )
     p.add_argument("--workers", type=count_arg("workers"), metavar="N")
     p.add_argument("--backend", choices=BACKENDS, default="local")
     p.add_argument("--address", metavar="ADDR")
@@ -321,6 +338,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     options = settings(parser, "--option", args.policy_options)
+    overrides = settings(parser, "--set", args.settings)
     try:
         result = run(
             args.policy,
@@ -329,6 +347,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.seed,
             args.episodes,
             options=options,
+            overrides=overrides,
             workers=args.workers,
             backend=args.backend,
             address=args.address,

@@ -86,7 +86,7 @@ def episode_samples(
     manoeuvres: np.ndarray,
 ) -> EpisodeSamples:
     """Every (cycle, robot, obstacle, k) sample of one episode whose target step lies
-    within the record.
+    within the record (a NaN mean, an obstacle the robot has no track of, is none).
 
     ``predictions``: per act, its step t and the policy's predictions;
     ``obstacles``: true positions (T+1, M, 2); ``manoeuvres``: (T+1, M) flags, row s for
@@ -106,11 +106,12 @@ def episode_samples(
             disc, maha = normalised_radii(obstacles[t + k], means[:n], covs[:n])
             lo = max(t - MANOEUVRE_WINDOW, -1) + 1  # events at steps s ≥ lo ... t + k
             near = events[t + k + 1] - events[lo]  # (n, M)
-            parts["step"].append(np.repeat(k, means.shape[1]))
-            parts["disc"].append(disc.ravel())
-            parts["maha"].append(maha.ravel())
-            parts["t"].append(np.full(disc.size, t))
-            parts["m"].append(near.ravel() > 0)
+            kept = np.isfinite(means[:n]).all(axis=-1).ravel()  # NaN: no track, no sample
+            parts["step"].append(np.repeat(k, means.shape[1])[kept])
+            parts["disc"].append(disc.ravel()[kept])
+            parts["maha"].append(maha.ravel()[kept])
+            parts["t"].append(np.full(int(kept.sum()), t))
+            parts["m"].append(near.ravel()[kept] > 0)
     if not parts["step"]:
         empty = np.empty(0)
         return EpisodeSamples(

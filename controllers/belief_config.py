@@ -1,0 +1,101 @@
+"""The belief's configuration: its motion model, process noise and prior (a frozen config).
+
+:class:`BeliefConfig` is what ``--option 'belief={...}'`` sets; :class:`KnownWorld` is
+what the ``"reflect"`` model knows of the walls. The belief itself is
+:mod:`controllers.belief`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+
+from riskenv.checks import from_fields, is_number
+
+MODELS = ("reflect", "cv")
+"""Belief models: ``"reflect"`` knows the walls and the speed cap (:mod:`controllers.motion`);
+``"cv"`` is the paper's plain constant-velocity filter (§3.3)."""
+KALMANS = ("batched", "filterpy")
+"""How the belief runs its M filters: ``"batched"``, one numpy/numba step over all of
+them (:mod:`controllers.kalman`); ``"filterpy"``, a ``KalmanFilter`` each (the
+reference, equal to 1e-12: ``tests/test_belief.py``)."""
+
+
+@dataclass(frozen=True)
+class BeliefConfig:
+    """The belief's motion model, process noise and prior (the paper is silent on them).
+
+    Attributes:
+        model: ``"reflect"`` (default): constant velocity reflected at the known walls
+            the way obstacles bounce, capped at the known speed limit, and widened after
+            an improbable innovation (a manoeuvre: a push, a contact); ``"cv"``: the
+            paper's constant-velocity Kalman filter, exactly as in §3.3.
+        position_noise: q_pos, std of the extra position process noise in m per step;
+            ``None``: 0.02 for ``"cv"`` (it covers what that model omits: bounces and
+            contacts), 0 for ``"reflect"``, whose process noise is the obstacles' own
+            velocity noise carried into the position (Q = q_vel²·[Δt², Δt; Δt, 1] per axis).
+        velocity_noise: q_vel, std of the velocity process noise in m/s per step;
+            ``None`` takes the scenario's ``obstacle_velocity_noise`` (the true model).
+        initial_speed_std: prior std of each velocity component at the first
+            measurement in m/s; ``None``: for ``"cv"`` the scenario's
+            ``obstacle_max_speed`` (the paper's filter as it was); for ``"reflect"``
+            sqrt(E[s²]/2) with s uniform in the scenario's ``obstacle_speed``: an
+            isotropic prior whose E|v|² is that of the obstacles' initial speeds, so
+            that a start disc is as large as their speeds warrant and no larger.
+        manoeuvre_noise: for ``"reflect"``, the velocity std (m/s) added to a step whose
+            innovation is improbable (a manoeuvre the model does not know).
+        innovation_gate: for ``"reflect"``, a step is a manoeuvre when its normalised
+            innovation yᵀS⁻¹y exceeds the χ²₂ quantile 1 − ``innovation_gate``.
+        kalman: one of ``KALMANS``: ``"batched"`` (default: the same numbers, about
+            10× faster at 50 obstacles) or ``"filterpy"`` (one filter per obstacle).
+    """
+
+    model: str = "reflect"
+    position_noise: float | None = None
+    velocity_noise: float | None = None
+    initial_speed_std: float | None = None
+    manoeuvre_noise: float = 0.3
+    innovation_gate: float = 0.001
+    kalman: str = "batched"
+
+    def __post_init__(self) -> None:
+        if self.model not in MODELS:
+            raise ValueError(f"BeliefConfig model must be one of {MODELS}, got {self.model!r}")
+        if self.kalman not in KALMANS:
+            raise ValueError(f"BeliefConfig kalman must be one of {KALMANS}, got {self.kalman!r}")
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in ("model", "kalman") or value is None:
+                continue
+            if not _non_negative(value):
+                raise ValueError(f"BeliefConfig {f.name} must be a number >= 0, got {value!r}")
+        if not self.innovation_gate < 1:
+            raise ValueError(
+                f"BeliefConfig innovation_gate must lie in [0, 1), got {self.innovation_gate!r}"
+            )
+
+
+def belief_config(value: object, owner: str) -> BeliefConfig:
+    """``value`` as a :class:`BeliefConfig`: one itself, or a mapping of its fields (as
+    ``--option 'belief={model="cv"}'`` gives); else ``ValueError`` naming ``owner``."""
+    if isinstance(value, BeliefConfig):
+        return value
+    if isinstance(value, Mapping):
+        return from_fields(value, BeliefConfig, f"{owner} belief")
+    raise ValueError(
+        f"{owner} belief must be a BeliefConfig or a mapping of its fields, got {value!r}"
+    )
+
+
+@dataclass(frozen=True)
+class KnownWorld:
+    """What the ``"reflect"`` belief knows of the world from the scenario (prior
+    knowledge, not ground truth): the walls, the obstacles' radius and speed cap."""
+
+    workspace: tuple[float, float]
+    radius: float
+    max_speed: float
+
+
+def _non_negative(value: object) -> bool:
+    return is_number(value) and value >= 0
