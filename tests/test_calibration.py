@@ -158,3 +158,39 @@ def test_the_command_line_exits_2_naming_the_value(argv, message, capsys):
         calibrate.main([*argv, "--episodes", "1", "--quiet"])
     assert stop.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_set_overrides_the_scenario_and_names_it():
+    sensor = {"model": "range_bearing", "p_miss": 0.3, "latency_steps": 1}
+    result = calibrate.run("mpc", 0.95, short_scenario(), seed=11, episodes=1,
+                           overrides={"sensor": sensor})  # fmt: skip
+    row = result.rows[0]
+    assert row["scenario"] == (
+        'paper-3r2o[sensor={model="range_bearing",p_miss=0.3,latency_steps=1}]'
+    )
+    assert row["samples"] > 0 and row["failed_episodes"] == 0
+
+
+def test_untracked_obstacles_give_no_samples():
+    truth = np.zeros((4, 2, 2))
+    means = np.zeros((2, 2, 2))
+    means[:, 1] = np.nan  # obstacle 1 not tracked yet
+    covs = np.broadcast_to(np.eye(2), (2, 2, 2, 2))
+    samples = coverage.episode_samples([(0, {"robot_0": (means, covs)})], truth,
+                                       np.zeros((4, 2), int))  # fmt: skip
+    assert samples.size == 2 and samples.step.tolist() == [1, 2]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--set", 'sensor={model="sonar"}'], "sensor model must be one of"),
+        (["--set", "sensr=1"], "unknown --set field(s) 'sensr'"),
+        (["--set", "max_steps"], "--set takes KEY=VALUE, got 'max_steps'"),
+    ],
+)
+def test_set_errors_exit_2(argv, message, capsys):
+    with pytest.raises(SystemExit) as stop:
+        calibrate.main([*argv, "--episodes", "1", "--quiet"])
+    assert stop.value.code == 2
+    assert message in capsys.readouterr().err
