@@ -180,3 +180,20 @@ def test_latency_must_be_below_max_steps():
     assert Scenario(max_steps=20, sensor={"latency_steps": 19}).sensor.latency_steps == 19
     with pytest.raises(ValueError, match="sensor must be a SensorConfig or a mapping"):
         Scenario(sensor="lidar")
+
+
+def test_a_sweep_file_sets_the_sensor_and_names_a_bad_key():
+    from riskenv.sweep import SweepError, parse
+
+    text = """seeds = [1]
+[[policy]]
+name = "mpc"
+[[scenario]]
+name = "paper-5r4o"
+overrides = {sensor = {model = "range_bearing", max_range = 4.0, latency_steps = 1}}
+"""
+    grid = parse(text, "s.toml")
+    sensor = grid.scenarios[0].sensor
+    assert (sensor.model, sensor.max_range, sensor.latency_steps) == ("range_bearing", 4.0, 1)
+    with pytest.raises(SweepError, match=r"s.toml:6: .*sensor: unknown key\(s\) 'rnage'"):
+        parse(text.replace("max_range", "rnage"), "s.toml")
