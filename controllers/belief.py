@@ -197,6 +197,9 @@ class ObstacleBelief:
         """The time update of every track, the measurement update of the measured ones
         and the start of new tracks, over the stacked filters."""
         tracked, H = self._tracked, self.H
+        if seen.all() and tracked.all():  # the common case, without indexing
+            self._x, self._P = self._fused(self._x, self._P, z, origin)
+            return
         if tracked.any():
             x, P = self._x[tracked], self._P[tracked]
             self._x[tracked], self._P[tracked] = self._prior(x, P, self.velocity_noise)
@@ -214,6 +217,20 @@ class ObstacleBelief:
         new = seen & ~tracked
         if new.any():
             self._x[new], self._P[new] = self._first(z[new], origin)
+
+    def _fused(
+        self, x: np.ndarray, P: np.ndarray, z: np.ndarray, origin: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Time and measurement update of tracks (K, 4) that are all measured."""
+        prior = self._prior(x, P, self.velocity_noise)
+        R = self.sensing.covariances(prior[0][:, :2], origin)
+        x_post, P_post, nis = batch.update(*prior, z, self.H, R)
+        redo = nis > self.nis_limit  # manoeuvres: redone, widened
+        if redo.any():
+            self.manoeuvres += int(redo.sum())
+            widened = self._step(x[redo], P[redo], self._manoeuvre_q)
+            x_post[redo], P_post[redo], _ = batch.update(*widened, z[redo], self.H, R[redo])
+        return x_post, P_post
 
     def _first(self, z: np.ndarray, origin: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """The prior of tracks that start at measurements z (K, 2)."""
@@ -301,7 +318,9 @@ class ObstacleBelief:
     def _now(self) -> tuple[np.ndarray, np.ndarray]:
         """The filters carried from the measurements' time t − L to now, t."""
         self._require_initialised()
-        x, P = (self._x.copy(), self._P.copy()) if self.kalman == "batched" else self._stacked()
+        x, P = (self._x, self._P) if self.kalman == "batched" else self._stacked()
+        if not self.latency:
+            return x.copy(), P.copy()
         for _ in range(self.latency):
             x, P = self._prior(x, P, self.velocity_noise)
         return x, P
