@@ -250,7 +250,8 @@ class ORCAPolicy:
         states, covs = np.empty((len(rows), m, 4)), np.empty((len(rows), m, 2, 2))
         for k, i in enumerate(rows):
             belief = self._beliefs[i]
-            belief.update(seen.obstacle_measurements[k], seen.measured[k], seen.position[k])
+            robots = np.vstack([seen.position[k][None], seen.other_positions[k]])
+            belief.update(seen.obstacle_measurements[k], seen.measured[k], seen.position[k], robots)
             states[k], covs[k] = belief.state, belief.state_covariance[:, :2, :2]
         r_robot = sc.robot_radius + cfg.buffer
         points, directions = obstacle_half_planes(

@@ -59,6 +59,9 @@ class ObstacleBelief:
         kalman: ``"batched"`` (stacked arrays, :mod:`controllers.kalman`) or
             ``"filterpy"`` (a ``KalmanFilter`` per obstacle, the reference).
         sensor: the scenario's sensor; ``None``: the Gaussian one with ``sigma_meas``.
+        contact_distance: with ``world``, a track whose mean is within this distance
+            of a robot given to :meth:`update` gets ``manoeuvre_noise`` in that step's
+            time update; ``None``: never.
     """
 
     def __init__(
@@ -75,6 +78,7 @@ class ObstacleBelief:
         nis_limit: float = math.inf,
         kalman: str = "batched",
         sensor: SensorConfig | None = None,
+        contact_distance: float | None = None,
     ) -> None:
         if not (is_integer(n_obstacles) and n_obstacles >= 0):
             raise ValueError(f"n_obstacles must be an integer >= 0, got {n_obstacles!r}")
@@ -109,6 +113,8 @@ class ObstacleBelief:
         self.H = np.hstack([np.eye(2), np.zeros((2, 2))])
         self.R = self.sigma_meas**2 * np.eye(2)
         self.kalman = kalman
+        self.contact_distance = contact_distance
+        self._robots: np.ndarray | None = None
         self.manoeuvres = 0  # steps redone with the manoeuvre noise, since construction
         self.reset()
 
@@ -145,6 +151,9 @@ class ObstacleBelief:
             else float(chi2.isf(config.innovation_gate, 2)),
             kalman=config.kalman,
             sensor=scenario.sensor,
+            contact_distance=None
+            if cv or config.contact_margin is None
+            else scenario.robot_radius + scenario.obstacle_radius + config.contact_margin,
         )
 
     @property
@@ -171,21 +180,33 @@ class ObstacleBelief:
         measurements: ArrayLike,
         measured: ArrayLike | None = None,
         observer: ArrayLike | None = None,
+        robots: ArrayLike | None = None,
     ) -> None:
         """Fuse this step's measurements z_j (M, 2) m of the obstacles flagged in
         ``measured`` (M,) bool (``None``: all); ``observer`` (2,) is the robot's own
-        position now, needed by a range–bearing sensor."""
+        position now, needed by a range–bearing sensor; ``robots`` (K, 2) the robots'
+        positions now, for ``contact_distance``."""
         z = self._checked(measurements)
         seen = self._mask(measured)
         if observer is None and self.sensing.needs_observer:
             raise ValueError("a range_bearing sensor's belief needs observer, the robot's position")
         origin = self._observers.push(observer)
+        self._robots = None if robots is None else np.asarray(robots, dtype=float).reshape(-1, 2)
         self._initialised = True
         if self.kalman == "batched":
             self._batched_update(z, seen, origin)
         else:
             self._filterpy_update(z, seen, origin)
         self._tracked |= seen
+
+    def _q(self, x: np.ndarray) -> float | np.ndarray:
+        """q_vel of each track's time update: ``manoeuvre_noise`` added for those
+        within ``contact_distance`` of a robot (K,), else the scalar q_vel."""
+        if self.contact_distance is None or self._robots is None or self.world is None:
+            return self.velocity_noise
+        gaps = np.hypot(*(x[:, None, :2] - self._robots[None]).transpose(2, 0, 1))
+        near = (gaps < self.contact_distance).any(axis=1)
+        return np.where(near, self._manoeuvre_q, self.velocity_noise)
 
     def _prior(self, x: np.ndarray, P: np.ndarray, q_vel: float) -> tuple[np.ndarray, np.ndarray]:
         """One time update of (K, 4) means and (K, 4, 4) covariances."""
@@ -202,7 +223,7 @@ class ObstacleBelief:
             return
         if tracked.any():
             x, P = self._x[tracked], self._P[tracked]
-            self._x[tracked], self._P[tracked] = self._prior(x, P, self.velocity_noise)
+            self._x[tracked], self._P[tracked] = self._prior(x, P, self._q(x))
             fuse = seen[tracked]
             if fuse.any():
                 idx = np.flatnonzero(tracked)[fuse]
@@ -222,7 +243,7 @@ class ObstacleBelief:
         self, x: np.ndarray, P: np.ndarray, z: np.ndarray, origin: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Time and measurement update of tracks (K, 4) that are all measured."""
-        prior = self._prior(x, P, self.velocity_noise)
+        prior = self._prior(x, P, self._q(x))
         R = self.sensing.covariances(prior[0][:, :2], origin)
         x_post, P_post, nis = batch.update(*prior, z, self.H, R)
         redo = nis > self.nis_limit  # manoeuvres: redone, widened
@@ -251,7 +272,8 @@ class ObstacleBelief:
             if self.world is None:
                 kf.predict()
             else:
-                prior = self._step(x[j : j + 1], P[j : j + 1], self.velocity_noise)
+                q = np.broadcast_to(self._q(x[j : j + 1]), (1,))
+                prior = self._step(x[j : j + 1], P[j : j + 1], float(q[0]))
                 kf.x, kf.P = prior[0][0].reshape(4, 1), prior[1][0].copy()
             if not seen[j]:
                 continue

@@ -46,6 +46,11 @@ class BeliefConfig:
             innovation is improbable (a manoeuvre the model does not know).
         innovation_gate: for ``"reflect"``, a step is a manoeuvre when its normalised
             innovation yᵀS⁻¹y exceeds the χ²₂ quantile 1 − ``innovation_gate``.
+        contact_margin: for ``"reflect"``, an obstacle whose mean lies within
+            R_robot + R_obs + ``contact_margin`` m of a robot (the robot itself or one
+            it observes) gets ``manoeuvre_noise`` in that step's time update: a robot
+            pressed against it pushes it in a way the motion model does not know;
+            ``None`` (default): off.
         kalman: one of ``KALMANS``: ``"batched"`` (default: the same numbers, about
             10× faster at 50 obstacles) or ``"filterpy"`` (one filter per obstacle).
     """
@@ -57,6 +62,7 @@ class BeliefConfig:
     manoeuvre_noise: float = 0.3
     innovation_gate: float = 0.001
     kalman: str = "batched"
+    contact_margin: float | None = None
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:

@@ -274,7 +274,8 @@ class RiskBoundedMPC:
 
     def _problem(self, i: int, seen: Any, planned: set[int]) -> PlanningProblem:
         belief = self._beliefs[i]
-        belief.update(seen.obstacle_measurements, seen.measured, seen.position)
+        robots = np.vstack([seen.position[None], seen.other_positions])
+        belief.update(seen.obstacle_measurements, seen.measured, seen.position, robots)
         n_steps = self.config.horizon
         tracked = belief.tracked  # an obstacle never measured yet has no track: left out
         if tracked.any():

@@ -101,3 +101,25 @@ def test_latency_carries_the_filter_l_steps_forward(model):
     full_means, full_covs = now.predict(5)
     np.testing.assert_allclose(means, full_means[2:], atol=1e-12)
     np.testing.assert_allclose(covs, full_covs[2:], atol=1e-12)
+
+
+@pytest.mark.parametrize("kalman", ["batched", "filterpy"])
+def test_a_track_touching_a_robot_gets_the_manoeuvre_noise(kalman):
+    from controllers.belief import BeliefConfig
+    from riskenv.scenarios import presets
+
+    sc = presets.get("paper-3r2o")
+    config = BeliefConfig(contact_margin=0.05, kalman=kalman)
+    plain = ObstacleBelief.from_scenario(sc, BeliefConfig(kalman=kalman))
+    pushed = ObstacleBelief.from_scenario(sc, config)
+    assert pushed.contact_distance == pytest.approx(0.25 + 0.35 + 0.05)
+    z = np.array([[5.0, 5.0], [2.0, 2.0]])
+    robots = np.array([[5.6, 5.0]])  # 0.6 m from obstacle 0: touching; 4.2 m from obstacle 1
+    for belief in (plain, pushed):
+        belief.update(z, robots=robots)
+        belief.update(z, measured=np.array([False, False]), robots=robots)
+    q, q_m = plain.velocity_noise, pushed._manoeuvre_q
+    dv_plain = plain.state_covariance[:, 2, 2]
+    dv_pushed = pushed.state_covariance[:, 2, 2]
+    assert dv_pushed[0] - dv_plain[0] == pytest.approx(q_m**2 - q**2, rel=1e-9)
+    assert dv_pushed[1] == pytest.approx(dv_plain[1], rel=1e-12)
