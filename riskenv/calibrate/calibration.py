@@ -11,7 +11,9 @@ inside κ(α)·σ_max,k of the predicted mean (the paper's disc, §3.4) and insi
 :mod:`riskenv.calibrate.coverage`; predictions come through the protocol of
 :func:`riskenv.policy.obstacle_predictions`; ground truth, manoeuvres included, from
 the episode record. Writes ``DIR/calibration.json``, ``DIR/calibration.csv`` and
-``DIR/calibration.png`` (reliability diagram and coverage against k).
+``DIR/calibration.png`` (reliability diagram and coverage against k). ``--set
+FIELD=VALUE`` (repeatable) sets a Scenario field as in ``riskenv.evaluate``, e.g.
+``--set 'sensor={model="range_bearing"}'``; the scenario is then named by it.
 
 ``calibration.json``: ``{"schema": 1, "rows": [...], "meta": {...}}``. Each row:
 ``policy``, ``scenario``, ``alpha``, ``episodes``, ``samples``, ``coverage`` and
