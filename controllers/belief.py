@@ -263,6 +263,10 @@ class ObstacleBelief:
     def _filterpy_update(self, z: np.ndarray, seen: np.ndarray, origin: np.ndarray | None) -> None:
         """:meth:`_batched_update` with a filterpy ``KalmanFilter`` per obstacle."""
         x, P = self._stacked()
+        if self.world is not None and self._tracked.any():  # every track's prior at once
+            prior = np.full_like(x, np.nan), np.full_like(P, np.nan)
+            t = self._tracked
+            prior[0][t], prior[1][t] = self._step(x[t], P[t], self._q(x[t]))
         for j in range(self.n_obstacles):
             kf = self._filters[j]
             if kf is None:
@@ -272,9 +276,7 @@ class ObstacleBelief:
             if self.world is None:
                 kf.predict()
             else:
-                q = np.broadcast_to(self._q(x[j : j + 1]), (1,))
-                prior = self._step(x[j : j + 1], P[j : j + 1], float(q[0]))
-                kf.x, kf.P = prior[0][0].reshape(4, 1), prior[1][0].copy()
+                kf.x, kf.P = prior[0][j].reshape(4, 1), prior[1][j].copy()
             if not seen[j]:
                 continue
             R = self.sensing.covariances(kf.x[:2, 0][None], origin)[0]
