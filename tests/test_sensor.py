@@ -197,3 +197,21 @@ overrides = {sensor = {model = "range_bearing", max_range = 4.0, latency_steps =
     assert (sensor.model, sensor.max_range, sensor.latency_steps) == ("range_bearing", 4.0, 1)
     with pytest.raises(SweepError, match=r"s.toml:6: .*sensor: unknown key\(s\) 'rnage'"):
         parse(text.replace("max_range", "rnage"), "s.toml")
+
+
+def test_the_default_sensor_gives_the_recorded_mpc_actions():
+    # sha256 of 25 cycles of mpc's actions (α 0.95, paper-5r4o, seed 3), recorded on
+    # the code before the sensor model existed (commit 124bb3a)
+    from riskenv.envs import registry
+
+    env = riskenv.parallel_env("paper-5r4o")
+    policy = registry.make("mpc", alpha=0.95)
+    obs, _ = env.reset(seed=3)
+    policy.reset(env, 3)
+    h = hashlib.sha256()
+    for _ in range(25):
+        actions = policy.act(obs)
+        for a in sorted(actions):
+            h.update(np.asarray(actions[a]).tobytes())
+        obs, *_ = env.step(actions)
+    assert h.hexdigest() == "a3663bb0aff484f2326fd6692b035993ce276e4127c576644604d86bb23561ec"
