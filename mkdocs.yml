@@ -64,6 +64,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - The environment: environment.md
+  - Sensing: sensing.md
   - Evaluating controllers: evaluating.md
   - The MPC: mpc.md
   - Safety: safety.md

@@ -248,8 +248,7 @@ class ORCAPolicy:
         draws = self._rng.random(2 * len(rows))  # the reference's two uniform(…, L) calls
         m = sc.n_obstacles
         if m:
-            measurements = obs[:, 6 : 6 + 2 * m].astype(float).reshape(len(rows), m, 2)
-            states, covs = self._beliefs_of(rows, measurements)
+            states, covs = self._beliefs_of(rows, self._layout.decode(obs.astype(float)))
             radii = self._obstacle_radii(covs)
             radii = np.ascontiguousarray(radii)
         else:
@@ -319,7 +318,7 @@ class ORCAPolicy:
         if m == 0:
             empty = np.empty((len(rows), 0, 2))
             return empty, empty, np.empty((len(rows), 0), dtype=bool)
-        states, covs = self._beliefs_of(rows, seen.obstacle_measurements)
+        states, covs = self._beliefs_of(rows, seen)
         r_robot = sc.robot_radius + cfg.buffer
         points, directions = obstacle_half_planes(
             seen.position, seen.velocity, states[..., :2], states[..., 2:], covs,
@@ -329,16 +328,17 @@ class ORCAPolicy:
         gap = np.hypot(*(states[..., :2] - seen.position[:, None]).transpose(2, 0, 1))
         return points, directions, gap < cfg.neighbor_dist
 
-    def _beliefs_of(
-        self, rows: np.ndarray, measurements: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Update each live robot's belief with its measurements (L, M, 2); the beliefs'
-        states (L, M, 4) and position covariances (L, M, 2, 2). Records the overlays."""
+    def _beliefs_of(self, rows: np.ndarray, seen: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Update each live robot's belief with what it saw (``seen``, the decoded
+        observations of the live robots: measurements, measured flags, positions); the
+        beliefs' states (L, M, 4) and position covariances (L, M, 2, 2). Records the
+        overlays."""
         m = self._scenario.n_obstacles
         states, covs = np.empty((len(rows), m, 4)), np.empty((len(rows), m, 2, 2))
         for k, i in enumerate(rows):
             belief = self._beliefs[i]
-            belief.update(measurements[k])
+            robots = np.vstack([seen.position[k][None], seen.other_positions[k]])
+            belief.update(seen.obstacle_measurements[k], seen.measured[k], seen.position[k], robots)
             states[k], covs[k] = belief.state, belief.state_covariance[:, :2, :2]
         radii = self._obstacle_radii(covs[0])
         self._drawn = tuple(

@@ -195,3 +195,11 @@ def test_a_closed_env_resets_into_fresh_spaces_and_replays_its_seed():
     again, _ = venv.reset(seed=3)
     np.testing.assert_array_equal(first, again)
     assert venv.step(np.zeros((2, 3, 2)))[0].shape == (2, 3, 18)
+
+
+def test_a_sensor_other_than_the_default_is_refused_by_name():
+    with pytest.raises(
+        ValueError,
+        match=r"vector_env measures with the default \(gaussian\) sensor only, got 'paper-5r4o-rb'",
+    ):
+        riskenv.vector_env("paper-5r4o-rb", 2)

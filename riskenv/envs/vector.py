@@ -22,6 +22,7 @@ from riskenv.envs.vector_obs import PaddedLayout
 from riskenv.scenarios import presets
 from riskenv.scenarios.placement import sample_layout
 from riskenv.scenarios.scenario import Scenario, unknown_fields
+from riskenv.scenarios.sensor import SensorConfig
 from riskenv.sim.metrics import EpisodeMetrics
 from riskenv.sim.vector_physics import ARENAS_PER_SPACE, ArenaGroup
 from riskenv.sim.vector_record import BatchRecorder
@@ -75,6 +76,12 @@ class VectorRiskNavEnv:
         v_max = sorted({s.v_max for s in self.scenarios})
         if len(v_max) != 1:
             raise ValueError(f"every copy must share one v_max (one action box), got {v_max}")
+        other = [s.name for s in self.scenarios if s.sensor != SensorConfig()]
+        if other:  # its batched sensing draws the paper's noise only
+            raise ValueError(
+                f"vector_env measures with the default (gaussian) sensor only, got "
+                f"{other[0]!r}; run other sensors through riskenv.parallel_env"
+            )
         self.num_envs = len(self.scenarios)
         self.reward_weights = reward_weights or RewardWeights()
         self.padded = pad = PaddedLayout(self.scenarios)
