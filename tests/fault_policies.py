@@ -89,3 +89,89 @@ class BadAction(Steady):
 def not_a_policy():
     """A factory that builds no policy."""
     return "hello"
+
+
+class LongError(Steady):
+    """Raises an exception whose message is ``length`` characters (past the CSV field limit)."""
+
+    def __init__(self, alpha: float = 0.5, length: int = 200_000) -> None:
+        super().__init__(alpha)
+        self.length = length
+
+    def act(self, observations):
+        raise RuntimeError("x" * self.length)
+
+
+class BadStatistics(Steady):
+    """Reports the statistics ``kind``: a fractional, negative or NaN count, or bad solve times."""
+
+    KINDS: ClassVar[dict] = {
+        "fractional": {"solver_failures": 1.5},
+        "negative": {"solver_failures": -2},
+        "nan": {"solver_failures": float("nan")},
+        "negative-time": {"solve_times_s": [0.001, -0.5]},
+        "nan-time": {"solve_times_s": [float("nan")]},
+        "infinite": {"safety_interventions": float("inf")},
+    }
+
+    def __init__(self, alpha: float = 0.5, kind: str = "fractional") -> None:
+        super().__init__(alpha)
+        self.kind = kind
+
+    def statistics(self):
+        return dict(self.KINDS[self.kind])
+
+
+class Fatal(BaseException):
+    """A BaseException of a policy's own, not an Exception."""
+
+
+class RaisesBase(Steady):
+    """Raises :class:`Fatal` from ``act``."""
+
+    def act(self, observations):
+        raise Fatal("the policy gave up")
+
+
+class Exits(Steady):
+    """Calls ``os._exit(code)`` from ``act``: the process ends at once."""
+
+    def __init__(self, alpha: float = 0.5, code: int = 0) -> None:
+        super().__init__(alpha)
+        self.code = code
+
+    def act(self, observations):
+        os._exit(self.code)
+
+
+class SlowStart(Steady):
+    """A constructor that blocks for ``seconds``."""
+
+    def __init__(self, alpha: float = 0.5, seconds: float = 3600.0) -> None:
+        super().__init__(alpha)
+        time.sleep(seconds)
+
+
+class Predicts(Steady):
+    """Steady, with obstacle predictions: the true positions held still, or ``kind``
+    ("nan", "inf", "negative" variances) for every k."""
+
+    def __init__(self, alpha: float = 0.5, kind: str = "still", hang_seed: int = -1) -> None:
+        super().__init__(alpha, hang_seed=hang_seed)
+        self.kind = kind
+
+    def reset(self, env, seed=None):
+        super().reset(env, seed)
+        self.env = env
+
+    def obstacle_predictions(self):
+        positions = np.asarray(self.env.simulation.world.obstacle_positions(), dtype=float)
+        means = np.repeat(positions[None], 3, axis=0)
+        covs = np.tile(np.eye(2) * 0.01, (3, len(positions), 1, 1))
+        if self.kind == "nan":
+            means[:] = np.nan
+        elif self.kind == "inf":
+            means[:] = np.inf
+        elif self.kind == "negative":
+            covs *= -1.0
+        return {agent: (means, covs) for agent in self.env.agents}

@@ -9,11 +9,11 @@ from collections.abc import Callable
 from typing import Any
 
 from riskenv.backends.pool import EpisodeTimeout, timeout_error
-from riskenv.episodes.loop import run_episode
+from riskenv.episodes.loop import StopEpisode, run_episode
 from riskenv.episodes.records import EpisodeOutcome, EpisodeTask, failed_outcome
 
 
-class _Overdue(BaseException):
+class _Overdue(StopEpisode):
     """The repeated alarm of an episode that swallowed its :class:`EpisodeTimeout`."""
 
 

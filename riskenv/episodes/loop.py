@@ -20,7 +20,13 @@ from riskenv.envs import registry
 from riskenv.envs.navigation import RiskNavEnv
 from riskenv.envs.policy import Predictions, obstacle_predictions, overlays, statistics
 from riskenv.episodes import columns
-from riskenv.episodes.records import EpisodeOutcome, EpisodeRecord, EpisodeTask, failed_record
+from riskenv.episodes.records import (
+    EpisodeOutcome,
+    EpisodeRecord,
+    EpisodeTask,
+    failed_record,
+    record_problem,
+)
 from riskenv.episodes.video import captioned, title_card
 from riskenv.sim.overlays import Shape
 
@@ -30,6 +36,11 @@ BLAS_THREAD_VARIABLES: tuple[str, ...] = (
     "MKL_NUM_THREADS",
 )
 """Thread-count variables of the BLAS libraries, pinned to 1 in worker processes."""
+
+
+class StopEpisode(BaseException):
+    """Raised by the harness itself to end an episode (an alarm that rang twice); never
+    recorded as the policy's error, unlike any other exception."""
 
 
 def run_episode(
@@ -49,7 +60,9 @@ def run_episode(
         start = _closed_loop(env, policy, task, on_frame, predicted)
         record = _record(task, env, policy)
         return EpisodeOutcome(record, env.recorder.trajectory(), start, tuple(predicted))
-    except (Exception, SystemExit) as err:  # a policy calling sys.exit fails its episode only
+    except (KeyboardInterrupt, GeneratorExit, StopEpisode):  # the harness's own: pass on
+        raise
+    except BaseException as err:  # sys.exit or any BaseException of a policy: its episode only
         trajectory = _partial_trajectory(env)
         return EpisodeOutcome(failed_record(task, err), trajectory, start)
     finally:
@@ -95,8 +108,15 @@ def _closed_loop(
 def _record(task: EpisodeTask, env: RiskNavEnv, policy: Any) -> EpisodeRecord:
     metrics = env.episode_metrics()
     info = statistics(policy)
+    times = np.asarray(info.get("solve_times_s", ()), dtype=float)
+    if times.size and not (np.isfinite(times).all() and (times >= 0).all()):
+        bad = float(times[~(np.isfinite(times) & (times >= 0))][0])
+        raise ValueError(
+            f"policy {task.policy!r}: statistics() gave a solve time of {bad!r} s; "
+            "solve_times_s must be finite numbers >= 0"
+        )
     values = columns.read_episode(metrics, info)
-    return EpisodeRecord(
+    record = EpisodeRecord(
         policy=task.name,
         alpha=task.alpha,
         scenario=task.scenario.name,
@@ -104,6 +124,9 @@ def _record(task: EpisodeTask, env: RiskNavEnv, policy: Any) -> EpisodeRecord:
         success=bool(metrics.success) and values["solver_failures"] == 0,
         **values,
     )
+    if (problem := record_problem(record)) is not None:  # before it is written anywhere
+        raise ValueError(f"policy {task.policy!r}: its statistics() cannot be recorded: {problem}")
+    return record
 
 
 def _partial_trajectory(env: RiskNavEnv | None) -> dict[str, np.ndarray] | None:

@@ -138,6 +138,53 @@ class EpisodeOutcome:
     predictions: tuple[tuple[int, Predictions], ...] = ()
 
 
+COUNT_COLUMNS: tuple[str, ...] = tuple(c.key for c in columns.COLUMNS if c.kind == columns.COUNT)
+"""Columns that count, so hold whole numbers (every ``"count"`` column)."""
+REQUIRED_COLUMNS: tuple[str, ...] = (
+    *(c.key for c in columns.COLUMNS if c.kind == columns.COUNT and c.since == 1),
+    "path_length_m",
+)
+"""Columns an episode without an error always fills (the first layout's counts: a file of
+an older layout lacks the later ones)."""
+ERROR_LIMIT = 2000
+"""The longest ``error`` a record keeps in episodes.csv (characters); a longer one is cut
+there and written whole beside it (:func:`riskenv.results.files.record_line`)."""
+
+
+def value_problem(column: str, value: float) -> str | None:
+    """What is wrong with ``value`` in ``column`` (``None``: nothing): a number must be
+    finite and >= 0 (NaN: undefined), a count whole."""
+    if math.isnan(value):
+        return None
+    if not math.isfinite(value) or value < 0:
+        return f"{column} must be a finite number >= 0 or empty, got {value!r}"
+    if column in COUNT_COLUMNS and value != int(value):
+        return f"{column} must be a whole count, got {value!r}"
+    return None
+
+
+def record_problem(record: EpisodeRecord) -> str | None:
+    """What would make ``record`` unreadable in episodes.csv (``None``: nothing): a bad
+    number (:func:`value_problem`), a required count missing in an episode without an
+    error, a success with an error, an empty name."""
+    for name in ("policy", "scenario"):
+        if not getattr(record, name):
+            return f"{name} is empty"
+    for column in NUMERIC_COLUMNS:
+        value = getattr(record, column)
+        if not isinstance(value, int | float) or isinstance(value, bool):
+            return f"{column} must be a number, got {value!r}"
+        if (problem := value_problem(column, float(value))) is not None:
+            return problem
+    if not record.error:
+        missing = [c for c in REQUIRED_COLUMNS if math.isnan(getattr(record, c))]
+        if missing:
+            return f"{missing[0]} is empty in an episode without an error"
+    elif record.success:
+        return "an episode with an error cannot be a success"
+    return None
+
+
 def failed_record(task: EpisodeTask, err: BaseException) -> EpisodeRecord:
     """The record of an episode that raised ``err``: the error on one line, where it was raised."""
     where = traceback.extract_tb(err.__traceback__)[-1:] if err.__traceback__ else []

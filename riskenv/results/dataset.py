@@ -11,13 +11,19 @@ import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from riskenv.episodes.columns import COLUMNS, COUNT
-from riskenv.episodes.records import NUMERIC_COLUMNS, EpisodeOutcome, EpisodeRecord
+from riskenv.episodes.records import (
+    NUMERIC_COLUMNS,
+    EpisodeOutcome,
+    EpisodeRecord,
+    record_problem,
+    value_problem,
+)
 from riskenv.results.files import (
     EPISODE_COLUMNS,
     EPISODE_LAYOUTS,
     atomic_write,
     csv_line,
+    record_line,
     write_trajectory,
 )
 
@@ -35,9 +41,25 @@ def read_episode_rows(path: Path) -> list[dict[str, str]]:
     columns of :mod:`riskenv.episodes.columns` existed) reads too, its missing cells empty.
     :class:`DatasetError` names a file of other columns or a malformed row, with its
     line."""
-    with open(path, encoding="utf-8", newline="") as f:
-        text = f.read()
+    with open(path, "rb") as f:
+        data = f.read()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = data[: err.start].count(b"\n") + 1
+        raise DatasetError(
+            f"{path}:{line}: not UTF-8 text (byte {data[err.start]:#04x} at offset "
+            f"{err.start}); the harness writes UTF-8: the file was changed by something else"
+        ) from None
     reader = csv.DictReader(io.StringIO(text[: text.rfind("\n") + 1]))
+    try:
+        return _checked_rows(path, reader)
+    except csv.Error as err:
+        raise DatasetError(f"{path}:{reader.line_num}: malformed CSV: {err}") from None
+
+
+def _checked_rows(path: Path, reader: csv.DictReader) -> list[dict[str, str]]:
+    """The rows of ``reader`` (of ``path``), each checked (:func:`parse_record`)."""
     if reader.fieldnames is None:
         return []
     if tuple(reader.fieldnames) not in EPISODE_LAYOUTS:
@@ -89,24 +111,11 @@ def parse_record(row: dict[str, str]) -> EpisodeRecord:
     if row["success"] not in ("True", "False"):
         raise ValueError(f"success must be True or False, got {row['success']!r}")
     numbers = {c: _cell(row, c) for c in NUMERIC_COLUMNS}
-    if not row["error"]:
-        missing = [c for c in REQUIRED_COLUMNS if math.isnan(numbers[c])]
-        if missing:
-            raise ValueError(f"{missing[0]} is empty in an episode without an error")
-    if row["success"] == "True" and row["error"]:
-        raise ValueError("an episode with an error cannot be a success")
     success = row["success"] == "True"
-    return EpisodeRecord(policy, alpha, scenario, seed, success, **numbers, error=row["error"])
-
-
-COUNT_COLUMNS = tuple(c.key for c in COLUMNS if c.kind == COUNT)
-"""Columns of episodes.csv that count, so hold integers (every ``"count"`` column)."""
-REQUIRED_COLUMNS = (
-    *(c.key for c in COLUMNS if c.kind == COUNT and c.since == 1),
-    "path_length_m",
-)
-"""Columns an episode without an error always fills (the first layout's counts: a file of
-an older layout lacks the later ones)."""
+    record = EpisodeRecord(policy, alpha, scenario, seed, success, **numbers, error=row["error"])
+    if (problem := record_problem(record)) is not None:
+        raise ValueError(problem)
+    return record
 
 
 def _cell(row: dict[str, str], column: str) -> float:
@@ -116,10 +125,8 @@ def _cell(row: dict[str, str], column: str) -> float:
     if text == "":
         return math.nan
     value = float(text)  # "ValueError: could not convert string to float: 'yes'"
-    if not math.isfinite(value) or value < 0:
-        raise ValueError(f"{column} must be a finite number >= 0 or empty, got {text!r}")
-    if column in COUNT_COLUMNS and value != int(value):
-        raise ValueError(f"{column} must be a whole count, got {text!r}")
+    if (problem := value_problem(column, value)) is not None:
+        raise ValueError(problem.replace(repr(value), repr(text)))
     return value
 
 
@@ -167,7 +174,7 @@ class EpisodeLog:
 
     def append(self, record: EpisodeRecord) -> None:
         """Add ``record`` as one whole line, on disk before this returns."""
-        data = csv_line(record.as_dict().values()).encode("utf-8")
+        data = record_line(record, self.path.parent).encode("utf-8")
         written = os.write(self._fd, data)
         while written < len(data):  # a regular file takes it whole; just in case
             written += os.write(self._fd, data[written:])

@@ -62,7 +62,7 @@ import platform
 import re
 import tempfile
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import fields
+from dataclasses import fields, replace
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
@@ -71,7 +71,14 @@ from typing import IO, Any
 import numpy as np
 
 from riskenv.episodes.columns import LAYOUT_VERSION, keys_of_layout
-from riskenv.episodes.records import NUMERIC_COLUMNS, ROW_KEYS, EpisodeOutcome, EpisodeRecord
+from riskenv.episodes.records import (
+    ERROR_LIMIT,
+    NUMERIC_COLUMNS,
+    ROW_KEYS,
+    EpisodeOutcome,
+    EpisodeRecord,
+    record_problem,
+)
 from riskenv.sim.overlays import Circle
 
 VERSIONED = ("riskenv", "numpy", "scipy", "pettingzoo", "gymnasium", "pymunk", "filterpy")
@@ -139,10 +146,35 @@ def csv_line(cells: Iterable[Any]) -> str:
 
 
 def write_csv(path: Path, records: Sequence[EpisodeRecord]) -> Path:
-    """episodes.csv: one row per episode record, NaN and ``None`` as empty cells;
-    atomically."""
-    lines = [csv_line(EPISODE_COLUMNS), *(csv_line(r.as_dict().values()) for r in records)]
+    """episodes.csv: one row per episode record (:func:`record_line`); atomically."""
+    lines = [csv_line(EPISODE_COLUMNS), *(record_line(r, path.parent) for r in records)]
     return atomic_write(path, lambda f: f.write("".join(lines)))
+
+
+ERRORS_DIR = "errors"
+"""In a results directory: the whole text of each error too long for episodes.csv."""
+
+
+def record_line(record: EpisodeRecord, directory: Path) -> str:
+    """The episodes.csv line of ``record``, checked first so that the file always reads
+    back: a record that is not sound (:func:`~riskenv.episodes.records.record_problem`)
+    is written as a failed episode naming the problem and its policy; an error longer
+    than :data:`~riskenv.episodes.records.ERROR_LIMIT` is cut, and written whole to
+    ``directory/errors/<episode_stem>.txt``, which the cut text names."""
+    error = " ".join(record.error.encode("utf-8", "backslashreplace").decode().split())
+    record = replace(record, error=error) if error != record.error else record
+    problem = record_problem(record)
+    if problem is not None:
+        blank = {c: math.nan for c in NUMERIC_COLUMNS}
+        error = f"InvalidRecord: policy {record.policy!r} gave a record that cannot be kept: "
+        error += problem
+        record = replace(record, success=False, error=error, **blank)
+    if len(record.error) > ERROR_LIMIT:
+        side = directory / ERRORS_DIR / f"{episode_stem(record)}.txt"
+        atomic_write(side, lambda f: f.write(record.error + "\n"))
+        note = f" … [cut: {len(record.error)} characters in all, see {ERRORS_DIR}/{side.name}]"
+        record = replace(record, error=record.error[: ERROR_LIMIT - len(note)] + note)
+    return csv_line(record.as_dict().values())
 
 
 def write_summary(path: Path, rows: Sequence[dict[str, Any]]) -> Path:
