@@ -25,6 +25,20 @@ def is_integer(value: Any) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
+def plain_numbers(value: Any) -> Any:
+    """``value`` with numpy scalars as the Python numbers they equal (``np.float64(0.5)``
+    → ``0.5``, ``np.bool_`` → ``bool``), inside dicts, lists and tuples too, so that a
+    setting names its row as the same setting from the command line does."""
+    if isinstance(value, Mapping):
+        return {k: plain_numbers(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return type(value)(plain_numbers(v) for v in value)
+    item = getattr(value, "item", None)
+    if type(value).__module__ == "numpy" and getattr(value, "ndim", None) == 0 and callable(item):
+        return item()
+    return value
+
+
 def from_fields(values: Mapping[str, Any], kind: type, label: str) -> Any:
     """The dataclass ``kind`` built from a mapping of its fields (as a CLI option such
     as ``--option 'belief={model="cv"}'`` gives); an unknown key raises ``ValueError``

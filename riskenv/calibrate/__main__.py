@@ -1,5 +1,5 @@
 """``python -m riskenv.calibrate``: the calibration command line."""
 
-from riskenv.calibrate.calibration import main
+from riskenv.calibrate.cli import main
 
 raise SystemExit(main())

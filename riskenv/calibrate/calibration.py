@@ -25,27 +25,29 @@ k = 1 … N), all of these again prefixed ``mahalanobis_`` for the ellipse,
 
 from __future__ import annotations
 
-import argparse
+import os
 import sys
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from riskenv.backends.run import BACKENDS, make_backend, run_tasks
-from riskenv.calibrate import coverage
-from riskenv.checks import check_alpha, check_count
+from riskenv.backends.run import DEFAULT_EPISODE_TIMEOUT_S, make_backend, run_tasks
+from riskenv.calibrate import coverage, store
+from riskenv.calibrate.store import EpisodeData
 from riskenv.envs import registry
-from riskenv.episodes.records import EpisodeOutcome, EpisodeTask
-from riskenv.evaluate.arguments import alpha_arg, count_arg, setting_arg, settings
-from riskenv.results.files import atomic_write, csv_line, machine_meta, write_json
-from riskenv.scenarios import presets as scenarios
+from riskenv.episodes.records import EpisodeOutcome, EpisodeRecord
+from riskenv.evaluate.definitions import record_policies, record_scenarios
+from riskenv.evaluate.evaluation import Evaluation
+from riskenv.results.dataset import EpisodeLog
+from riskenv.results.files import FAILURE_KEYS, atomic_write, csv_line, machine_meta, write_json
+from riskenv.results.lock import check_directory, check_fresh, locked
+from riskenv.results.table import format_alpha
 from riskenv.scenarios.scenario import Scenario
 from riskenv.sim.obstacles import MANOEUVRES
-from riskenv.sweep.file import PolicyEntry
 
 RESAMPLES = 1000
 """Bootstrap resamples of the episodes for each 95% interval."""
@@ -60,6 +62,8 @@ class Calibration:
 
     rows: list[dict[str, Any]]
     files: tuple[Path, ...] = ()
+    episodes: tuple[EpisodeRecord, ...] = ()
+    """Every episode's record, failed ones with their ``error``."""
 
     def table(self) -> str:
         """A Markdown table of the disc coverage (and the ellipse's, after warm-up)."""
@@ -69,7 +73,7 @@ class Calibration:
         )  # fmt: skip
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for r in self.rows:
-            cells = [r["policy"], r["scenario"], f"{r['alpha']:.2f}", str(r["samples"])]
+            cells = [r["policy"], r["scenario"], format_alpha(r["alpha"]), str(r["samples"])]
             for key in (
                 "coverage",
                 *(NAMES[c] for c in SUMMARY[1:]),
@@ -82,13 +86,8 @@ class Calibration:
 
 
 def _check(policies: Sequence[str], alphas: Sequence[float], scenario: Scenario) -> None:
-    """Fail before running anything: α, the scenario's obstacles, the protocol."""
-    for a in alphas:
-        check_alpha(a)
-    if not alphas:
-        raise ValueError("give at least one alpha")
-    if not policies:
-        raise ValueError("give at least one policy")
+    """Fail before running anything: the scenario's obstacles, the protocol (the rest is
+    checked by :class:`~riskenv.evaluate.Evaluation`)."""
     if scenario.n_obstacles < 1:
         raise ValueError(
             f"scenario {scenario.name!r} has no obstacles: calibration needs n_obstacles >= 1"
@@ -125,79 +124,132 @@ def run(
     workers: int | None = None,
     backend: str = "local",
     address: str | None = None,
-    out: str | Path | None = None,
+    out: str | os.PathLike[str] | None = None,
     progress: bool = False,
+    resume: bool = False,
+    overwrite: bool = False,
+    episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT_S,
 ) -> Calibration:
     """Measure the coverage of ``policies`` on ``scenario``; see the module docstring.
 
     ``options`` go to every policy that takes them, e.g. ``{"belief": {"model": "cv"}}``
-    for the paper's filter; an option that none of them takes is an error.
+    for the paper's filter; an option that none of them takes is an error. The
+    arguments are checked as :func:`riskenv.evaluate.run` checks them (``ValueError``
+    naming the bad value), before any episode runs. ``out``: each episode's samples go
+    to ``out/samples/`` and its row to ``out/episodes.csv`` as it ends (the files of
+    :func:`riskenv.evaluate.run`), then the calibration files; ``resume`` continues a
+    run there, ``overwrite`` starts afresh (one of them is needed if it holds
+    episodes). ``episode_timeout``: as for :func:`riskenv.evaluate.run`.
     Rows are ordered by policy, then α.
     """
-    policies = (policies,) if isinstance(policies, str) else tuple(policies)
-    alphas = (alphas,) if isinstance(alphas, int | float) else tuple(alphas)
-    sc = scenarios.get(scenario) if isinstance(scenario, str) else scenario
-    if not isinstance(sc, Scenario):
-        raise ValueError(f"scenario must be a name or a Scenario, got {scenario!r}")
-    _check(policies, alphas, sc)
-    for key in options or {}:
-        if key == "alpha":
-            raise ValueError("alpha is set by alphas (--alpha), not by options")
-        if not any(registry.accepts(spec, key) for spec in policies):
-            raise ValueError(f"none of the policies {', '.join(policies)} takes option {key!r}")
-    check_count("episodes", episodes)
-    first = sc.seed if seed is None else check_count("seed", seed, low=0)
-    seeds = range(first, first + episodes)
-    groups: list[tuple[PolicyEntry, float | None]] = []
-    tasks: list[EpisodeTask] = []
-    for spec in policies:
-        given = {k: v for k, v in (options or {}).items() if registry.accepts(spec, k)}
-        entry = PolicyEntry(spec, given)  # named mpc[belief={model="cv"}] with options
-        runs: list[float | None] = list(alphas) if registry.accepts(spec, "alpha") else [None]
-        for a in runs:
-            groups.append((entry, a))
-            tasks += [
-                EpisodeTask(spec, a, sc, s, options=entry.options, label=entry.label,
-                            predictions=True)
-                for s in seeds
-            ]  # fmt: skip
-    backend = make_backend(backend, workers, address)
-    outcomes = run_tasks(backend, tasks, lambda o: None, progress=progress)
+    if not isinstance(options or {}, dict):
+        raise ValueError(f"options must be a dict, got {options!r}")
+    if "alpha" in (options or {}):
+        raise ValueError("alpha is set by alphas (--alpha), not by options")
+    for name, flag in (("progress", progress), ("resume", resume), ("overwrite", overwrite)):
+        if not isinstance(flag, bool):
+            raise ValueError(f"{name} must be True or False, got {flag!r}")
+    config = Evaluation(
+        policies, alphas, scenario, seed, episodes, options=options or {}, workers=workers,
+        backend=backend, address=address, episode_timeout=episode_timeout,
+    )  # fmt: skip
+    _check(config.policies, config.alphas, config.resolved_scenario())
+    if out is None:
+        if resume or overwrite:
+            raise ValueError("resume and overwrite need out, the directory of the run")
+        return _measure(config, None, progress, False)
+    path = check_directory(out, "out")
+    with locked(path):
+        check_fresh(path, resume, overwrite)
+        return _measure(config, path, progress, resume)
+
+
+def _measure(config: Evaluation, out: Path | None, progress: bool, resume: bool) -> Calibration:
+    """Run the episodes of ``config`` not yet in ``out`` (streamed there), then score them."""
+    grid = config.grid()
+    sc = grid.scenarios[0]
+    backend = make_backend(config.backend, config.workers, config.address,
+                           timeout=config.episode_timeout)  # fmt: skip
+    kept: dict[tuple[Any, ...], EpisodeData] = {}
+    log = None
+    if out is not None:
+        described = grid.describe()
+        record_scenarios(out, described["scenarios"], resume)
+        record_policies(out, config.policy_definitions(), resume)
+        log = EpisodeLog(out / "episodes.csv", resume)
+
+    def add(outcome: EpisodeOutcome) -> None:
+        record = outcome.record
+        data = EpisodeData.of(outcome) if not record.error and outcome.trajectory else None
+        if log is None:
+            if data is not None:
+                kept[record.key] = data
+            return
+        if data is not None:  # the samples first: every row of the log has its file
+            store.write(store.samples_path(out, record), data)
+        log.append(record)
+
+    place = grid.placer()
+    try:
+        done = set()
+        if log is not None:
+            done = {k for k in log.done if place(k) is not None and _held(out, log, k)}
+        todo = (replace(t, predictions=True) for t in grid.iter_tasks() if t.key not in done)
+        outcomes = run_tasks(backend, todo, add, progress=progress, skipped=len(done),
+                             total=grid.size(), keep=_record_only)  # fmt: skip
+        records = log.finish(place) if log is not None else [o.record for o in outcomes]
+    finally:
+        if log is not None:
+            log.close()
     rows = []
-    for g, (entry, a) in enumerate(groups):
-        chunk = outcomes[g * episodes : (g + 1) * episodes]
-        rows += summarise(entry.label, sc.name, chunk, [a] if a is not None else list(alphas))
-    files = save(rows, Path(out)) if out is not None else ()
-    return Calibration(rows, tuple(files))
+    for entry, alpha in grid.rows():
+        chunk = [r for r in records if r.key[:3] == (entry.label, alpha, sc.name)]
+        data = [_data(out, r, kept) for r in chunk if not r.error]
+        levels = [alpha] if alpha is not None else list(grid.alphas)
+        rows += summarise(entry.label, sc.name, chunk, data, levels)
+    files = save(rows, out, records) if out is not None else ()
+    return Calibration(rows, tuple(files), tuple(records))
+
+
+def _record_only(outcome: EpisodeOutcome) -> EpisodeOutcome:
+    return EpisodeOutcome(outcome.record)  # the samples are kept apart: memory stays flat
+
+
+def _held(out: Path, log: EpisodeLog, key: tuple[Any, ...]) -> bool:
+    """Whether the finished episode ``key`` of the log has its samples file."""
+    policy, alpha, scenario, seed = key
+    record = EpisodeRecord(policy, alpha, scenario, seed, False)
+    return store.samples_path(out, record).is_file()
+
+
+def _data(out: Path | None, record: EpisodeRecord, kept: dict) -> EpisodeData:
+    return kept[record.key] if out is None else store.read(store.samples_path(out, record))
 
 
 def summarise(
-    policy: str, scenario: str, outcomes: Sequence[EpisodeOutcome], alphas: Sequence[float]
+    policy: str,
+    scenario: str,
+    records: Sequence[EpisodeRecord],
+    data: Sequence[EpisodeData],
+    alphas: Sequence[float],
 ) -> list[dict[str, Any]]:
-    """One row per α of ``outcomes``, the episodes of one policy run."""
-    good = [o for o in outcomes if not o.record.error and o.trajectory is not None]
-    samples = [
-        coverage.episode_samples(
-            o.predictions, o.trajectory["obstacles"], o.trajectory["manoeuvres"]
-        )
-        for o in good
-    ]
+    """One row per α of the episodes of one policy run: ``records`` all of them, ``data``
+    those that finished without an error, in seed order."""
+    samples = [d.samples for d in data]
     horizon = max((int(s.step.max()) for s in samples if s.size), default=1)
     counts = coverage.CoverageCounts.of(samples, [coverage.radius(a) for a in alphas], horizon)
-    weights = coverage.bootstrap_weights(len(good), RESAMPLES) if good else np.zeros((0, 0))
+    weights = coverage.bootstrap_weights(len(data), RESAMPLES) if data else np.zeros((0, 0))
     kinds: Counter[str] = Counter()
-    for o in good:
-        flags = o.trajectory["manoeuvres"]
-        for bit, name in MANOEUVRES.items():
-            kinds[name] += int(np.count_nonzero(flags & bit))
+    for d in data:
+        kinds.update(d.manoeuvres)
     measures = (("disc", ""), ("mahalanobis", "mahalanobis_"))
     n_alphas = len(alphas)
     # per measure and category, the coverage (A,) and its interval (A, 2), once for all α
     summary = {
         (measure, category): (
-            counts.coverage(measure, category) if good else np.full(n_alphas, np.nan),
+            counts.coverage(measure, category) if data else np.full(n_alphas, np.nan),
             coverage.interval(counts, measure, category, weights)
-            if good
+            if data
             else np.full((n_alphas, 2), np.nan),
         )
         for measure, _ in measures
@@ -210,8 +262,9 @@ def summarise(
             "policy": policy,
             "scenario": scenario,
             "alpha": float(alpha),
-            "episodes": len(outcomes),
+            "episodes": len(records),
             "samples": counts.samples("all"),
+            "unscored_samples": sum(s.unscored for s in samples),
         }
         for measure, prefix in measures:
             for category in SUMMARY:
@@ -222,9 +275,9 @@ def summarise(
                 if not prefix:
                     row[f"samples_{category}"] = counts.samples(category)
             row[f"{prefix}by_step"] = [float(v) for v in by_step[measure][:, a_index]]
-        row["manoeuvres"] = dict(kinds)
-        row["episodes_with_collision"] = sum(o.record.collisions > 0 for o in good)
-        row["failed_episodes"] = len(outcomes) - len(good)
+        row["manoeuvres"] = {name: kinds[name] for name in MANOEUVRES.values()}
+        row["episodes_with_collision"] = sum(r.collisions > 0 for r in records if not r.error)
+        row["failed_episodes"] = sum(bool(r.error) for r in records)
         rows.append(row)
     return rows
 
@@ -240,14 +293,20 @@ def csv_columns(rows: Sequence[dict[str, Any]]) -> list[str]:
     return columns
 
 
-def save(rows: Sequence[dict[str, Any]], out: Path) -> list[Path]:
-    """calibration.json, calibration.csv and calibration.png in ``out``, each atomically."""
+def save(
+    rows: Sequence[dict[str, Any]], out: Path, records: Sequence[EpisodeRecord] = ()
+) -> list[Path]:
+    """calibration.json, calibration.csv and calibration.png in ``out``, each atomically;
+    the json's ``meta`` names the failed ``records`` and their errors."""
     out.mkdir(parents=True, exist_ok=True)
     meta = machine_meta(
         command=" ".join(sys.orig_argv),
         resamples=RESAMPLES,
         warmup_cycles=coverage.WARMUP,
         manoeuvre_window=coverage.MANOEUVRE_WINDOW,
+        failed_episodes=[
+            {k: v for k, v in r.as_dict().items() if k in FAILURE_KEYS} for r in records if r.error
+        ],
     )
     files = [write_json(out / "calibration.json", {"schema": 1, "rows": list(rows), "meta": meta})]
     columns = csv_columns(rows)
@@ -266,79 +325,3 @@ def save(rows: Sequence[dict[str, Any]], out: Path) -> list[Path]:
 
     files.append(save_png(reliability_figure(rows), out / "calibration.png"))
     return files
-
-
-# ---------------------------------------------------------------------------- command line
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The command line of ``python -m riskenv.calibrate``."""
-    p = argparse.ArgumentParser(
-        prog="python -m riskenv.calibrate",
-        description="Measure the coverage of the policies' obstacle predictions: is α calibrated?",
-    )
-    p.add_argument(
-        "--policy",
-        nargs="+",
-        default=["mpc"],
-        metavar="NAME",
-        help="policies exposing obstacle predictions (mpc, dmpc, rvo, rvo-risk); default mpc",
-    )
-    p.add_argument(
-        "--alpha",
-        nargs="+",
-        type=alpha_arg,
-        default=[0.90, 0.95, 0.99],
-        metavar="A",
-        help="levels in (0, 1); default 0.90 0.95 0.99",
-    )
-    p.add_argument("--scenario", default="paper-3r2o", metavar="NAME", help="default paper-3r2o")
-    p.add_argument(
-        "--seed", type=count_arg("seed", 0), metavar="S", help="first seed; default the scenario's"
-    )
-    p.add_argument(
-        "--episodes", type=count_arg("episodes"), default=100, metavar="K", help="default 100"
-    )
-    p.add_argument(
-        "--option",
-        action="append",
-        type=setting_arg("--option"),
-        metavar="KEY=VALUE",
-        dest="policy_options",
-        help="a policy option (repeatable), for the policies "
-        "that take it, e.g. --option 'belief={model=\"cv\"}' for the paper's filter",
-    )
-    p.add_argument("--workers", type=count_arg("workers"), metavar="N")
-    p.add_argument("--backend", choices=BACKENDS, default="local")
-    p.add_argument("--address", metavar="ADDR")
-    p.add_argument("--out", metavar="DIR", help="write calibration.json, .csv and .png there")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    return p
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """The command line; returns the exit code (2 on bad arguments)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    options = settings(parser, "--option", args.policy_options)
-    try:
-        result = run(
-            args.policy,
-            args.alpha,
-            args.scenario,
-            args.seed,
-            args.episodes,
-            options=options,
-            workers=args.workers,
-            backend=args.backend,
-            address=args.address,
-            out=args.out,
-            progress=not args.quiet,
-        )
-    except (ValueError, ImportError) as err:
-        parser.error(str(err))
-    print(result.table())
-    failed = sum(r["failed_episodes"] for r in result.rows)
-    if failed:
-        print(f"{failed} episode(s) failed and were left out", file=sys.stderr)
-    return 1 if failed else 0

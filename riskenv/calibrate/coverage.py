@@ -47,7 +47,10 @@ def normalised_radii(
     truth: np.ndarray, means: np.ndarray, covs: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """(||e|| / σ_max, sqrt(eᵀΣ⁻¹e)) of e = truth − means, shapes (..., 2) and (..., 2, 2)
-    → (...) each. A degenerate Σ gives ``inf`` where e ≠ 0 and 0 where e = 0."""
+    → (...) each. A degenerate Σ gives ``inf`` where e ≠ 0 and 0 where e = 0; a sample
+    that cannot be measured (a non-finite truth, mean or Σ, or a Σ that is not positive
+    semi-definite) gives NaN, which no radius covers and :func:`episode_samples` leaves
+    out, counting it as unscored."""
     e = np.asarray(truth, dtype=float) - np.asarray(means, dtype=float)
     covs = np.asarray(covs, dtype=float)
     a, d = covs[..., 0, 0], covs[..., 1, 1]
@@ -55,13 +58,16 @@ def normalised_radii(
     lam_max = 0.5 * (a + d) + np.hypot(0.5 * (a - d), b)
     det = a * d - b * b
     ex, ey = e[..., 0], e[..., 1]
-    quad = d * ex * ex - 2.0 * b * ex * ey + a * ey * ey  # eᵀ adj(Σ) e = det · eᵀΣ⁻¹e
+    with np.errstate(invalid="ignore", over="ignore"):  # non-finite inputs: NaN, below
+        quad = d * ex * ex - 2.0 * b * ex * ey + a * ey * ey  # eᵀ adj(Σ) e = det · eᵀΣ⁻¹e
     norm = np.hypot(ex, ey)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         disc = np.where(norm > 0, norm / np.sqrt(np.maximum(lam_max, 0.0)), 0.0)
         maha = np.where(quad > 0, np.sqrt(np.maximum(quad, 0.0) / det), 0.0)
     maha = np.where((det <= 0) & (norm > 0), np.inf, maha)
-    return disc, maha
+    finite = np.isfinite(e).all(axis=-1) & np.isfinite(covs).all(axis=(-2, -1))
+    valid = finite & (a >= 0) & (d >= 0) & (det >= -1e-12 * np.maximum(a * d, 1e-300))
+    return np.where(valid, disc, np.nan), np.where(valid, maha, np.nan)
 
 
 @dataclass(frozen=True)
@@ -73,6 +79,8 @@ class EpisodeSamples:
     disc: np.ndarray
     mahalanobis: np.ndarray
     masks: dict[str, np.ndarray]
+    unscored: int = 0
+    """Samples left out because they could not be measured (:func:`normalised_radii`)."""
 
     @property
     def size(self) -> int:
@@ -119,6 +127,9 @@ def episode_samples(
     step, disc, maha, t, near = (
         np.concatenate(parts[key]) for key in ("step", "disc", "maha", "t", "m")
     )
+    scored = ~(np.isnan(disc) | np.isnan(maha))
+    unscored = int(scored.size - np.count_nonzero(scored))
+    step, disc, maha, t, near = (x[scored] for x in (step, disc, maha, t, near))
     first = t < WARMUP
     masks = {
         "all": np.ones(step.size, dtype=bool),
@@ -127,7 +138,7 @@ def episode_samples(
         "after_manoeuvre": near & ~first,
         "undisturbed": ~near & ~first,
     }
-    return EpisodeSamples(step, disc, maha, masks)
+    return EpisodeSamples(step, disc, maha, masks, unscored)
 
 
 @dataclass(frozen=True)
@@ -199,8 +210,14 @@ def bootstrap_weights(episodes: int, resamples: int, seed: int = 0) -> np.ndarra
 def interval(
     counts: CoverageCounts, measure: str, category: str, weights: np.ndarray
 ) -> np.ndarray:
-    """The percentile 95% interval per α, (A, 2), of the seed-clustered bootstrap."""
+    """The percentile 95% interval per α, (A, 2), of the seed-clustered bootstrap; NaN
+    with fewer than two episodes holding samples of the category (one episode's
+    resamples are all alike: an interval of zero width would claim a certainty that one
+    seed cannot give)."""
     boot = counts.coverage(measure, category, weights)
+    held = np.count_nonzero(counts.n[:, CATEGORIES.index(category)].sum(axis=1) > 0)
+    if held < 2:
+        return np.full((boot.shape[1], 2), np.nan)
     with np.errstate(invalid="ignore"):
         return (
             np.nanpercentile(boot, [2.5, 97.5], axis=0).T

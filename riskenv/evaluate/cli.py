@@ -12,7 +12,7 @@ import os
 import shlex
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from contextlib import nullcontext
 from dataclasses import replace
 from typing import Any
@@ -34,7 +34,7 @@ from riskenv.evaluate.arguments import (
 )
 from riskenv.evaluate.evaluation import Evaluation, execute, save
 from riskenv.results.dataset import DatasetError
-from riskenv.results.lock import check_directory, locked
+from riskenv.results.lock import check_directory, check_fresh, locked
 from riskenv.results.report import print_failures
 from riskenv.results.table import COLUMNS_OPTION, check_columns
 from riskenv.scenarios import presets as scenarios
@@ -153,16 +153,9 @@ def _check_files(parser: argparse.ArgumentParser, args: argparse.Namespace) -> N
         return
     try:
         check_directory(args.out)
+        check_fresh(args.out, args.resume, args.overwrite)
     except ValueError as err:
         parser.error(str(err))
-    log = os.path.join(args.out, "episodes.csv")
-    if os.path.exists(log) and not os.path.isfile(log):
-        parser.error(f"{log} exists and is not a file")
-    if not (args.resume or args.overwrite) and os.path.exists(log) and os.path.getsize(log):
-        parser.error(
-            f"{log} already holds episodes: pass --resume to continue that run or "
-            "--overwrite to start afresh"
-        )
 
 
 def _config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Evaluation:
@@ -240,21 +233,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.render == "human" and (problem := display_problem()):
         parser.error(f"--render human needs a screen, but {problem}; record the run with "
                      "--video FILE instead")  # fmt: skip
+    command = f"{parser.prog} {shlex.join(argv)}".rstrip()
+    return guarded(lambda: _run(parser, args, config, command), args.out)
+
+
+def guarded(body: Callable[[], int], out: str | None) -> int:
+    """``body()``'s exit code, with SIGTERM stopping it as Ctrl-C does: 130 interrupted,
+    143 terminated (a line on stderr saying that ``out``/episodes.csv keeps the
+    finished episodes); an operating-system error (a full disk) a message naming it,
+    exit 1. The handlers are restored after."""
     _TERMINATED.clear()
     previous = signal.signal(signal.SIGTERM, _terminate)
     previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)  # even if ignored
     try:
-        return _run(parser, args, config, f"{parser.prog} {shlex.join(argv)}".rstrip())
+        return body()
     except KeyboardInterrupt as err:
-        kept = f"; {args.out}/episodes.csv keeps the finished episodes (--resume)"
+        kept = f"; {out}/episodes.csv keeps the finished episodes (--resume)"
         terminated = isinstance(err, Terminated) or bool(_TERMINATED)
         what = "terminated" if terminated else "interrupted"
-        print(f"{what}{kept if args.out else ''}", file=sys.stderr)
+        print(f"{what}{kept if out else ''}", file=sys.stderr)
         return 143 if terminated else 130
     except OSError as err:
         where = f" ({err.filename})" if getattr(err, "filename", None) else ""
-        kept = f"{args.out}/episodes.csv keeps the finished episodes (--resume continues)"
-        print(f"error: {err.strerror or err}{where}; {kept if args.out else 'no --out'}",
+        kept = f"{out}/episodes.csv keeps the finished episodes (--resume continues)"
+        print(f"error: {err.strerror or err}{where}; {kept if out else 'no --out'}",
               file=sys.stderr)  # fmt: skip
         return 1
     finally:
@@ -268,7 +270,8 @@ def _run(
     """Run, print and save; the exit code. Holds the --out lock from start to end."""
     try:
         with locked(args.out) if args.out is not None else nullcontext():
-            results = execute(config, args.out, not args.quiet, command, resume=args.resume)
+            results = execute(config, args.out, not args.quiet, command, resume=args.resume,
+                              overwrite=args.overwrite)  # fmt: skip
             print(
                 results.table(args.columns), flush=True
             )  # first, so that a failing save loses nothing

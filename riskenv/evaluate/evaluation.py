@@ -40,7 +40,7 @@ from typing import Any
 
 from riskenv.backends.run import DEFAULT_EPISODE_TIMEOUT_S, make_backend, run_tasks
 from riskenv.checks import check_alpha as check_alpha
-from riskenv.checks import check_count
+from riskenv.checks import check_count, plain_numbers
 from riskenv.envs import registry
 from riskenv.episodes.records import EpisodeOutcome, EpisodeTask, aggregate, group_records
 from riskenv.evaluate.arguments import check_run_arguments, check_timeout, plain_options
@@ -48,7 +48,7 @@ from riskenv.evaluate.definitions import record_policies, record_scenarios, reco
 from riskenv.results.dataset import EpisodeLog
 from riskenv.results.figures import draw_figures
 from riskenv.results.files import run_meta
-from riskenv.results.lock import locked
+from riskenv.results.lock import check_fresh, locked
 from riskenv.results.table import Results
 from riskenv.scenarios import presets as scenarios
 from riskenv.scenarios.scenario import Scenario
@@ -117,7 +117,7 @@ class Evaluation:
         object.__setattr__(self, "episode_timeout", check_timeout(self.episode_timeout))
         if not isinstance(self.options, Mapping):
             raise ValueError(f"options must be a dict of policy options, got {self.options!r}")
-        paths = {k: os.fspath(v) if isinstance(v, os.PathLike) else v
+        paths = {k: os.fspath(v) if isinstance(v, os.PathLike) else plain_numbers(v)
                  for k, v in self.options.items()}  # fmt: skip
         object.__setattr__(self, "options", paths)  # JSON-ready: a Path becomes its str
         if self.sweep is None:
@@ -128,7 +128,9 @@ class Evaluation:
             given = [name for name in GRID_FIELDS if getattr(self, name) != defaults[name]]
             if given:
                 raise ValueError(f"a sweep gives the grid; leave out {', '.join(given)}")
-        object.__setattr__(self, "overrides", dict(self.overrides))
+        if not isinstance(self.overrides, Mapping):
+            raise ValueError(f"overrides must be a dict of Scenario fields, got {self.overrides!r}")
+        object.__setattr__(self, "overrides", plain_numbers(dict(self.overrides)))
         if self.workers is not None:
             check_count("workers", self.workers)
         if self.render not in (None, "human"):
@@ -267,13 +269,16 @@ def run(
     sweep: str | os.PathLike[str] | Sweep | None = None,
     resume: bool = False,
     episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT_S,
+    overwrite: bool = False,
 ) -> Results:
     """Evaluate ``policies`` × ``alphas`` on ``scenario``, or the grid of ``sweep`` (a
     :class:`Sweep` or a sweep file); see :class:`Evaluation`.
 
     ``out``: a directory for episodes.csv and trajectories/ (each episode as it
     finishes), then summary.csv and results.json; ``resume`` skips the episodes
-    out/episodes.csv holds without an error; ``plot`` adds the PNG figures there and
+    out/episodes.csv holds without an error; an out/episodes.csv that holds episodes
+    is refused (``ValueError``) unless ``resume`` or ``overwrite`` (start afresh) is
+    given, as on the command line; ``plot`` adds the PNG figures there and
     needs ``out``. ``progress`` shows a tqdm bar on stderr when there is more than one
     episode. Rows hold the success rate and the NaN-aware means (± Student-t 95%
     half-width, ``*_ci95``, with several episodes) of the paper's columns: NaN values,
@@ -299,7 +304,8 @@ def run(
         **grid, overrides=overrides or {}, workers=workers, render=render, video=video,
         backend=backend, address=address, episode_timeout=episode_timeout,
     )  # fmt: skip
-    return evaluate(config, out=out, plot=plot, progress=progress, resume=resume)
+    return evaluate(config, out=out, plot=plot, progress=progress, resume=resume,
+                    overwrite=overwrite)  # fmt: skip
 
 
 def evaluate(
@@ -309,22 +315,23 @@ def evaluate(
     progress: bool = False,
     command: str | None = None,
     resume: bool = False,
+    overwrite: bool = False,
 ) -> Results:
     """:func:`execute` ``config``, then save the summary, results.json and (``plot``) the
     figures to ``out``."""
     if plot and out is None:
         raise ValueError("plot=True needs out, the directory the figures are written to")
     if out is None:
-        return execute(config, out, progress, command, resume)
+        return execute(config, out, progress, command, resume, overwrite)
     with locked(out):  # one run writes out at a time, from the first episode to the figures
-        results = execute(config, out, progress, command, resume)
+        results = execute(config, out, progress, command, resume, overwrite)
         return replace(results, files=tuple(save(results, out, plot)))
 
 
 def save(results: Results, out: str | os.PathLike[str], plot: bool) -> list[Path]:
     """The summary and results.json of ``results`` in ``out`` (the harness wrote the
     episodes as they finished), then with ``plot`` the figures; the paths written."""
-    files = results.save(out, episodes=False)
+    files = results.save(out, episodes=False, overwrite=True)
     if plot:
         files.extend(draw_figures(results, out))
     return files
@@ -336,17 +343,21 @@ def execute(
     progress: bool = False,
     command: str | None = None,
     resume: bool = False,
+    overwrite: bool = False,
 ) -> Results:
     """Run the episodes of ``config`` (with ``resume``, those not yet done in
-    ``out/episodes.csv``), each appended to ``out`` as it finishes, and aggregate them
+    ``out/episodes.csv``; an episodes.csv holding episodes needs ``resume`` or
+    ``overwrite``), each appended to ``out`` as it finishes, and aggregate them
     into rows (with ``out``, every episode of the file). Nothing else is saved yet:
     :meth:`Results.save` with ``episodes=False`` does. ``command`` is recorded in
     ``meta`` (default: this interpreter's command line)."""
-    if resume and out is None:
-        raise ValueError("resume needs out, the directory whose episodes.csv it continues")
+    for name, flag in (("resume", resume), ("overwrite", overwrite)):
+        if flag and out is None:
+            raise ValueError(f"{name} needs out, the directory whose episodes.csv it continues")
     if out is None:
         return _execute(config, None, progress, command, resume)
     with locked(out):  # DirectoryLocked (exit 2 in the CLI) if another run holds it
+        check_fresh(out, resume, overwrite)
         return _execute(config, Path(out), progress, command, resume)
 
 

@@ -27,6 +27,50 @@ LOCK_FILE = ".lock"
 _HELD: dict[str, list[int]] = {}  # realpath -> [fd, depth], for this process's own locks
 
 
+OWN_ENTRIES = (
+    LOCK_FILE, "episodes.csv", "results.json", "summary.csv", "scenarios.json",
+    "policies.json", "trajectories", "errors", "samples", "calibration.json",
+    "calibration.csv", "calibration.png",
+)  # fmt: skip
+"""The entries of a results directory that the harness writes (or writes into)."""
+
+
+def check_entries(directory: str | os.PathLike[str]) -> None:
+    """:class:`~riskenv.results.dataset.DatasetError` if an entry of :data:`OWN_ENTRIES`
+    in ``directory`` is a symbolic link: writing through it would overwrite whatever it
+    points at (a directory received from elsewhere could aim it at any file)."""
+    for name in OWN_ENTRIES:
+        path = Path(directory) / name
+        if path.is_symlink():
+            raise DatasetError(
+                f"{path} is a symbolic link (to {os.readlink(path)!r}); the harness does not "
+                "write through links in a results directory: remove it, or use another --out"
+            )
+
+
+def check_fresh(
+    directory: str | os.PathLike[str], resume: bool = False, overwrite: bool = False
+) -> None:
+    """``ValueError`` unless ``directory`` may take a run: ``resume`` and ``overwrite``
+    together, an episodes.csv that is not a file, or one holding episodes when neither
+    ``resume`` (continue it) nor ``overwrite`` (start afresh) is given; then
+    :func:`check_entries`."""
+    if resume and overwrite:
+        raise ValueError(
+            "resume and overwrite contradict each other: continue the run in the "
+            "directory, or start it afresh, not both"
+        )
+    log = Path(directory) / "episodes.csv"
+    check_entries(directory)
+    if log.exists() and not log.is_file():
+        raise ValueError(f"{log} exists and is not a file")
+    if not (resume or overwrite) and log.is_file() and log.stat().st_size:
+        raise ValueError(
+            f"{log} already holds episodes: pass --resume (resume=True) to continue that "
+            "run or --overwrite (overwrite=True) to start afresh"
+        )
+
+
 def check_directory(directory: str | os.PathLike[str], flag: str = "--out") -> Path:
     """``directory``, created if need be and proven writable by writing and removing a
     small file in it (``os.access`` says yes to root on a read-only filesystem);

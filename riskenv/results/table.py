@@ -14,6 +14,7 @@ from typing import Any
 from riskenv.episodes.columns import COLUMNS, COUNT, KEYS, chosen, column
 from riskenv.episodes.records import EpisodeOutcome, EpisodeRecord
 from riskenv.results.files import write_csv, write_json, write_summary, write_trajectory
+from riskenv.results.lock import check_entries
 from riskenv.scenarios.scenario import Scenario
 
 HEADERS: tuple[str, ...] = (
@@ -75,11 +76,22 @@ class Results:
         ]
         return f"<Results: {', '.join(counts)}>\n{self.table()}"
 
-    def save(self, out: str | os.PathLike[str], episodes: bool = True) -> list[Path]:
+    def save(
+        self, out: str | os.PathLike[str], episodes: bool = True, overwrite: bool = False
+    ) -> list[Path]:
         """Write results.json and summary.csv; with ``episodes`` also episodes.csv and the
         trajectories (the harness writes those as episodes finish, and passes False). The
-        figures are :func:`riskenv.results.figures.draw_figures`."""
+        figures are :func:`riskenv.results.figures.draw_figures`. A directory that already
+        holds results (episodes.csv, results.json or summary.csv) is refused
+        (``ValueError``) unless ``overwrite``; a symbolic link among them always is."""
         out = Path(out)
+        check_entries(out)
+        held = [n for n in ("episodes.csv", "results.json", "summary.csv") if (out / n).exists()]
+        if held and not overwrite:
+            raise ValueError(
+                f"{out} already holds results ({', '.join(held)}): pass overwrite=True to "
+                "replace them, or save to another directory"
+            )
         written = []
         if episodes:
             written.append(write_csv(out / "episodes.csv", self.episodes))

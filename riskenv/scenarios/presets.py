@@ -13,6 +13,7 @@ import re
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from riskenv.checks import plain_numbers
 from riskenv.scenarios.patterns import CirclePlacement, CrossingPlacement, LanesPlacement
 from riskenv.scenarios.placement import RandomPlacement
 from riskenv.scenarios.scenario import Scenario, field_names
@@ -91,6 +92,7 @@ def overridden(scenario: Scenario, overrides: Mapping[str, Any]) -> Scenario:
     sigma_meas=0.5]``); an explicit ``name`` is kept as given."""
     if not overrides:
         return scenario
+    overrides = plain_numbers(dict(overrides))  # np.float64(0.5) names the row as 0.5 does
     changed = scenario.replace(**overrides)
     if "name" in overrides:
         return changed

@@ -10,7 +10,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
-from riskenv.checks import check_alpha
+from riskenv.checks import check_alpha, plain_numbers
 from riskenv.envs import registry
 from riskenv.episodes.records import EpisodeTask
 from riskenv.scenarios import presets as scenarios
@@ -63,6 +63,7 @@ class PolicyEntry:
     def __post_init__(self) -> None:
         options = self.options
         pairs = tuple(options.items()) if isinstance(options, Mapping) else tuple(options)
+        pairs = tuple((k, plain_numbers(v)) for k, v in pairs)  # np.float64(0.5) as 0.5
         object.__setattr__(self, "options", pairs)
         if not self.label:
             shown = ",".join(f"{k}={_format_value(v)}" for k, v in pairs)
