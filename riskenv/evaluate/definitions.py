@@ -58,12 +58,16 @@ def record_definitions(
     a ``what`` (``"scenario"``, ``"policy row"``) that the file defines otherwise, since
     its episodes would mix with ones made otherwise. Keys in ``ignore`` may differ; with
     ``shared_keys_only``, so may a key that one side lacks (a field added since). The
-    file's other rows are kept. A resumed directory without the file (an older run) is
-    taken as it is."""
+    file's other rows are kept. A resumed directory without scenarios.json is checked
+    against the scenarios its results.json records (a finished run's); one without
+    either (an older, interrupted run) is taken as it is."""
     now = json.loads(json.dumps(to_json(defined)))  # tuples as lists, as read back
     earlier = _earlier(path) if resume and path.is_file() else {}
-    for name in sorted(now.keys() & earlier.keys()):
-        old, new = flat(earlier[name]), flat(now[name])
+    compared, source = earlier, path
+    if resume and not path.exists() and what == "scenario":  # lost: results.json has them too
+        compared, source = _finished_scenarios(path.parent), path.parent / "results.json"
+    for name in sorted(now.keys() & compared.keys()):
+        old, new = flat(compared[name]), flat(now[name])
         keys = [k for k in dict.fromkeys([*old, *new]) if k not in ignore]
         if shared_keys_only:
             keys = [k for k in keys if k in old and k in new]
@@ -72,10 +76,23 @@ def record_definitions(
             diff = ", ".join(f"{k}={old.get(k)!r} there, {new.get(k)!r} now" for k in changed)
             raise DatasetError(
                 f"{path.parent / 'episodes.csv'} holds episodes of {what} {name!r} with "
-                f"other settings ({diff}): resume with the same settings, or start afresh "
+                f"other settings ({diff}; as {source.name} records): resume with the same settings, or start afresh "
                 "(--overwrite, or another --out)"
             )
     write_json(path, {**earlier, **now})
+
+
+def _finished_scenarios(directory: Path) -> dict[str, Any]:
+    """The scenarios a finished run recorded in ``directory/results.json`` (``meta``),
+    ``{}`` if there is none: what ``--resume`` checks when scenarios.json was lost."""
+    try:
+        meta = json.loads((directory / "results.json").read_text(encoding="utf-8"))["meta"]
+        found = meta["scenarios"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+    if not isinstance(found, dict):
+        return {}
+    return {k: v for k, v in found.items() if isinstance(v, dict)}
 
 
 def recorded_names(directory: Path, grid: Sweep) -> Sweep:

@@ -31,6 +31,10 @@ EpisodeKey = tuple[str, float | None, str, int]
 """(policy, α, scenario, seed): one episode of a grid, as ``EpisodeRecord.key``."""
 
 
+NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+"""Open flag: fail on a symbolic link rather than follow it (0 where there is none)."""
+
+
 class DatasetError(ValueError):
     """An episodes.csv that cannot be read back (other columns, a malformed row)."""
 
@@ -125,6 +129,8 @@ def _cell(row: dict[str, str], column: str) -> float:
     if text == "":
         return math.nan
     value = float(text)  # "ValueError: could not convert string to float: 'yes'"
+    if math.isnan(value):  # the harness writes an undefined number as an empty cell
+        raise ValueError(f"{column} must be a finite number >= 0 or empty, got {text!r}")
     if (problem := value_problem(column, value)) is not None:
         raise ValueError(problem.replace(repr(value), repr(text)))
     return value
@@ -147,18 +153,23 @@ class EpisodeLog:
 
     def __init__(self, path: Path, resume: bool = False) -> None:
         self.path = path
+        if path.is_symlink():
+            raise DatasetError(
+                f"{path} is a symbolic link; the harness does not write through links in a "
+                "results directory: remove it, or use another --out"
+            )
         kept = resume and path.exists() and path.stat().st_size > 0
         self.earlier = read_episode_rows(path) if kept else []
         if kept and not layout_is_current(path):  # an older layout: rewritten in this one
             lines = [csv_line(EPISODE_COLUMNS), *(csv_line(r.values()) for r in self.earlier)]
             atomic_write(path, lambda f: f.write("".join(lines)))
         elif kept:
-            with open(path, "rb+") as f:  # drop a torn last line, if any
+            with open(os.open(path, os.O_RDWR | NOFOLLOW), "rb+") as f:  # drop a torn last line
                 data = f.read()
                 f.truncate(data.rfind(b"\n") + 1)
         else:
             atomic_write(path, lambda f: f.write(csv_line(EPISODE_COLUMNS)))
-        self._fd = os.open(path, os.O_WRONLY | os.O_APPEND)
+        self._fd = os.open(path, os.O_WRONLY | os.O_APPEND | NOFOLLOW)  # never through a link
 
     @property
     def done(self) -> set[EpisodeKey]:

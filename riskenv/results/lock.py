@@ -7,6 +7,7 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -15,7 +16,7 @@ try:
 except ImportError:  # pragma: no cover - not POSIX: no lock
     fcntl = None  # type: ignore[assignment]
 
-from riskenv.results.dataset import DatasetError
+from riskenv.results.dataset import NOFOLLOW, DatasetError
 
 
 class DirectoryLocked(DatasetError):
@@ -24,7 +25,8 @@ class DirectoryLocked(DatasetError):
 
 LOCK_FILE = ".lock"
 """In a results directory: the file a run holds an exclusive ``flock`` on."""
-_HELD: dict[str, list[int]] = {}  # realpath -> [fd, depth], for this process's own locks
+_HELD: dict[str, list[int]] = {}  # realpath -> [fd, depth, thread], this process's locks
+_GUARD = threading.Lock()
 
 
 OWN_ENTRIES = (
@@ -96,32 +98,47 @@ def check_directory(directory: str | os.PathLike[str], flag: str = "--out") -> P
 def locked(directory: str | os.PathLike[str]) -> Iterator[None]:
     """Hold ``directory``'s lock (an advisory ``fcntl.flock`` on ``DIR/.lock``, which
     notes the holder's PID) for the block: one run writes a results directory at a
-    time. Another holder, in any process, raises :class:`DirectoryLocked` at once,
-    naming its PID. Re-entrant in this process; released when the block ends or the
-    process dies. Without ``fcntl`` (not POSIX) there is no lock."""
+    time. Another holder, in any process or in another thread of this one, raises
+    :class:`DirectoryLocked` at once, naming it. Re-entrant in the thread that holds it;
+    released when the block ends or the process dies. A ``.lock`` that is a symbolic
+    link is refused, never followed. Without ``fcntl`` (not POSIX) the lock holds
+    between the threads of this process only."""
     path = Path(directory)
     key = os.path.realpath(path)
-    if key in _HELD or fcntl is None:
-        _HELD.setdefault(key, [-1, 0])[1] += 1
-        try:
-            yield
-        finally:
-            _HELD[key][1] -= 1
-            if _HELD[key][1] == 0 and _HELD[key][0] < 0:
-                del _HELD[key]
-        return
-    fd = _take_lock(path)
-    _HELD[key] = [fd, 1]
+    me = threading.get_ident()
+    with _GUARD:
+        held = _HELD.get(key)
+        if held is not None and held[2] != me:
+            raise DirectoryLocked(
+                f"{path} is in use by another thread of this process; wait for it to "
+                "finish, or use another --out"
+            )
+        if held is None:
+            fd = _take_lock(path) if fcntl is not None else -1
+            held = _HELD[key] = [fd, 0, me]
+        held[1] += 1
     try:
         yield
     finally:
-        del _HELD[key]
-        os.close(fd)  # releases the flock
+        with _GUARD:
+            held[1] -= 1
+            if held[1] == 0:
+                del _HELD[key]
+                if held[0] >= 0:
+                    os.close(held[0])  # releases the flock
 
 
 def _take_lock(path: Path) -> int:
     path.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_CREAT | NOFOLLOW, 0o666)
+    except OSError as err:
+        if (path / LOCK_FILE).is_symlink():
+            raise DatasetError(
+                f"{path / LOCK_FILE} is a symbolic link; the harness does not write through "
+                "links in a results directory: remove it, or use another --out"
+            ) from None
+        raise DatasetError(f"{path / LOCK_FILE} cannot be opened: {err.strerror}") from None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:

@@ -15,7 +15,8 @@ a scenario come from ``DIR/results.json`` when the run got as far as writing it,
 from the scenario of that name, else the :class:`~riskenv.scenarios.scenario.Scenario` defaults.
 The trajectory figures need the trajectories in memory: ``--plot`` of the run draws them.
 
-Exit codes: 0; 2 when DIR holds no readable episodes.csv.
+Exit codes: 0; 1 when the summary or figures cannot be written (a read-only DIR: the
+table is printed); 2 when DIR holds no readable episodes.csv.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from typing import Any
 from riskenv.episodes.records import EpisodeRecord, aggregate, group_records
 from riskenv.results.dataset import read_episodes
 from riskenv.results.files import write_summary
+from riskenv.results.lock import check_entries
 from riskenv.results.table import COLUMNS_OPTION, check_columns, format_table
 from riskenv.scenarios import presets as scenarios
 from riskenv.scenarios.scenario import Scenario
@@ -109,7 +111,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"{path} holds no episodes yet")
     rows = summarise(records)
     print(format_table(rows, args.columns), flush=True)
-    files = [write_summary(Path(args.dir) / "summary.csv", rows), *draw(args.dir)]
+    try:
+        check_entries(args.dir)
+        files = [write_summary(Path(args.dir) / "summary.csv", rows), *draw(args.dir)]
+    except ValueError as err:
+        parser.error(str(err))
+    except OSError as err:  # a read-only directory: the table is printed, the files not
+        where = f" ({err.filename})" if getattr(err, "filename", None) else ""
+        print(f"error: cannot write the summary or figures: {err.strerror or err}{where}",
+              file=sys.stderr)  # fmt: skip
+        return 1
     print_failures(records)
     print(f"wrote {len(files)} files to {args.dir}", file=sys.stderr)
     return 0
