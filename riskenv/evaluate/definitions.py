@@ -76,8 +76,8 @@ def record_definitions(
             diff = ", ".join(f"{k}={old.get(k)!r} there, {new.get(k)!r} now" for k in changed)
             raise DatasetError(
                 f"{path.parent / 'episodes.csv'} holds episodes of {what} {name!r} with "
-                f"other settings ({diff}; as {source.name} records): resume with the same settings, or start afresh "
-                "(--overwrite, or another --out)"
+                f"other settings ({diff}; as {source.name} records): resume with the same "
+                "settings, or start afresh (--overwrite, or another --out)"
             )
     write_json(path, {**earlier, **now})
 
