@@ -3,6 +3,7 @@ by name in worker processes as a sweep or ``--policy`` names them."""
 
 import datetime
 import os
+import signal
 import time
 from typing import ClassVar
 
@@ -175,3 +176,16 @@ class Predicts(Steady):
         elif self.kind == "negative":
             covs *= -1.0
         return {agent: (means, covs) for agent in self.env.agents}
+
+
+class Stuck(Steady):
+    """Stands for a policy stuck in a C call: ``act`` blocks SIGINT and SIGTERM in its
+    thread (as a long C call keeps Python's handlers from running) and sleeps; notes
+    its PID in ``log`` first."""
+
+    def act(self, observations):
+        if self.log:
+            with open(self.log, "a") as f:
+                f.write(f"stuck {os.getpid()}\n")
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        time.sleep(3600)

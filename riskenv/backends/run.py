@@ -10,9 +10,11 @@ same outcomes, bar the solve times. BLAS runs on one thread everywhere
 ``local``, one worker
     In this process, in task order; the only backend that renders or records a video
     (imageio, every episode into one file). A policy that kills the process kills the
-    run. The episode timeout is a ``SIGALRM`` (main thread only, :mod:`riskenv.backends.alarm`):
-    it stops Python code and sleeps, but not a C call that never returns; for such
-    policies use 2 or more workers, whose timeout kills the process.
+    run (``os._exit`` is caught: :mod:`riskenv.backends.alarm`). The episode timeout is
+    a ``SIGALRM`` (main thread only, :mod:`riskenv.backends.alarm`): it stops Python code
+    and sleeps, but not a C call that never returns; for such policies use 2 or more
+    workers, whose timeout kills the process. Ctrl-C and SIGTERM still end such a run
+    within seconds (:mod:`riskenv.backends.watchdog`), losing only the stuck episode.
 ``local``, N workers
     :class:`riskenv.backends.pool.Pool`: N fresh worker processes
     (``python -m riskenv.backends.worker``,
@@ -68,6 +70,7 @@ from riskenv.backends.pool import (
 )
 from riskenv.backends.reaper import marking
 from riskenv.backends.reaper import start as start_reaper
+from riskenv.backends.watchdog import signals_end_stuck_episodes
 from riskenv.episodes.loop import BLAS_THREAD_VARIABLES, one_blas_thread, run_episode
 from riskenv.episodes.records import EpisodeOutcome, EpisodeTask, failed_outcome
 
@@ -201,9 +204,10 @@ class LocalBackend:
         if self.video is not None:
             writer = require_imageio().get_writer(os.fspath(self.video), fps=self.fps)
         try:
-            for i, task in enumerate(tasks):
-                finished(i, timed_episode(task, writer.append_data if writer else None,
-                                          self.timeout))  # fmt: skip
+            with signals_end_stuck_episodes():
+                for i, task in enumerate(tasks):
+                    finished(i, timed_episode(task, writer.append_data if writer else None,
+                                              self.timeout))  # fmt: skip
         finally:
             if writer is not None:
                 writer.close()
@@ -283,11 +287,39 @@ def check_reachable(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) -> Non
             f"Ray address must be host:port or ray://host:port, got {address!r}"
         )
     try:
-        socket.create_connection((host, int(port)), timeout=timeout).close()
+        with socket.create_connection((host, int(port)), timeout=timeout) as conn:
+            speaks = _speaks_grpc(conn)
     except OSError as err:
         raise BackendUnavailable(
             f"cannot reach the Ray cluster at {address!r} within {timeout:g} s: {err}"
         ) from None
+    if not speaks:
+        raise BackendUnavailable(
+            f"{address!r} accepts a connection but does not answer as a Ray cluster does "
+            f"(gRPC over HTTP/2) within {timeout:g} s: is it the address of Ray's head "
+            "node (ray start --head prints it)?"
+        )
+
+
+HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+"""The HTTP/2 client preface and an empty SETTINGS frame: what a gRPC client sends first."""
+
+
+def _speaks_grpc(conn: socket.socket) -> bool:
+    """Whether the server on ``conn`` answers the HTTP/2 preface with a SETTINGS frame,
+    as every gRPC server (Ray's GCS, the Ray client server) does; ``False`` for one
+    that stays silent, closes, or answers otherwise (an HTTP/1 server, not Ray)."""
+    conn.sendall(HTTP2_PREFACE)
+    head = b""
+    try:
+        while len(head) < 9:
+            chunk = conn.recv(9 - len(head))
+            if not chunk:
+                return False
+            head += chunk
+    except TimeoutError:
+        return False
+    return head[3] == 4  # the frame type: SETTINGS
 
 
 def ray_episode(task: EpisodeTask) -> EpisodeOutcome:

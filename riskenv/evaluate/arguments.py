@@ -27,14 +27,23 @@ GRID_ARGUMENTS = {
 """The arguments of ``run()`` that a sweep replaces, with their defaults."""
 
 
+MAX_TIMEOUT_S = 1e7
+"""The longest episode timeout (s, about 115 days): the timers of every backend take it."""
+
+
 def check_timeout(value: Any) -> float | None:
     """The episode timeout in seconds, ``None`` for no limit (``None``, 0 or inf);
-    ``ValueError`` unless a number >= 0."""
+    ``ValueError`` unless a number >= 0 and at most :data:`MAX_TIMEOUT_S`."""
     if value is None:
         return None
     if not is_real(value) or math.isnan(value) or value < 0:
         raise ValueError(
             f"episode_timeout must be a number of seconds > 0 (0 or None: no limit), got {value!r}"
+        )
+    if math.isfinite(value) and value > MAX_TIMEOUT_S:
+        raise ValueError(
+            f"episode_timeout must be at most {MAX_TIMEOUT_S:g} s (0 or None: no limit), "
+            f"got {value!r}"
         )
     return None if value == 0 or math.isinf(value) else float(value)
 
@@ -103,10 +112,15 @@ def _plain(value: Any) -> Any:
 
 def timeout_arg(text: str) -> float | None:
     """``--episode-timeout``: seconds >= 0, 0 for no limit (``None``)."""
+    message = f"episode-timeout must be a number of seconds >= 0 (0: no limit), got {text!r}"
     try:
-        return check_timeout(float(text))
+        value = float(text)
+        if value > MAX_TIMEOUT_S and math.isfinite(value):
+            message = (
+                f"episode-timeout must be at most {MAX_TIMEOUT_S:g} s (0: no limit), got {text!r}"
+            )
+        return check_timeout(value)
     except ValueError:
-        message = f"episode-timeout must be a number of seconds >= 0 (0: no limit), got {text!r}"
         raise argparse.ArgumentTypeError(message) from None
 
 

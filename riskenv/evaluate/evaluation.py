@@ -38,6 +38,7 @@ from dataclasses import MISSING, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from riskenv.backends.alarm import time_limit
 from riskenv.backends.run import DEFAULT_EPISODE_TIMEOUT_S, make_backend, run_tasks
 from riskenv.checks import check_alpha as check_alpha
 from riskenv.checks import check_count, plain_numbers
@@ -179,10 +180,11 @@ class Evaluation:
                 raise ValueError("alpha is set by alphas, not by options")
             if not any(registry.accepts(spec, key) for spec in policies):
                 raise ValueError(f"none of the policies {', '.join(policies)} takes option {key!r}")
-        resolved = {  # each built once, here: "PPO checkpoint '…' does not exist"
-            spec: tuple(resolve_options(spec, self.policy_options(spec), alphas[0]).items())
-            for spec in policies
-        }
+        resolved = {}  # each built once, here: "PPO checkpoint '…' does not exist"
+        for spec in policies:
+            with time_limit(self.episode_timeout, f"building policy {spec!r}"):
+                options = resolve_options(spec, self.policy_options(spec), alphas[0])
+            resolved[spec] = tuple(options.items())
         object.__setattr__(self, "_resolved", resolved)
 
     def policy_options(self, spec: str) -> dict[str, Any]:
@@ -241,7 +243,9 @@ class Evaluation:
         for entry in grid.policies:  # built only if not built to check it
             resolved = entry.resolved
             if resolved is None:
-                resolved = tuple(resolve_options(entry.name, dict(entry.options), first).items())
+                with time_limit(self.episode_timeout, f"building policy {entry.name!r}"):
+                    options = resolve_options(entry.name, dict(entry.options), first)
+                resolved = tuple(options.items())
             definitions[entry.label] = {
                 "policy": entry.name,
                 "options": plain_options(dict(resolved)),
