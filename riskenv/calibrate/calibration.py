@@ -129,6 +129,7 @@ def run(
     resume: bool = False,
     overwrite: bool = False,
     episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT_S,
+    force_resume: bool = False,
 ) -> Calibration:
     """Measure the coverage of ``policies`` on ``scenario``; see the module docstring.
 
@@ -139,14 +140,16 @@ def run(
     to ``out/samples/`` and its row to ``out/episodes.csv`` as it ends (the files of
     :func:`riskenv.evaluate.run`), then the calibration files; ``resume`` continues a
     run there, ``overwrite`` starts afresh (one of them is needed if it holds
-    episodes). ``episode_timeout``: as for :func:`riskenv.evaluate.run`.
+    episodes). ``episode_timeout`` and ``force_resume``: as for :func:`riskenv.evaluate.run`.
     Rows are ordered by policy, then α.
     """
     if not isinstance(options or {}, dict):
         raise ValueError(f"options must be a dict, got {options!r}")
     if "alpha" in (options or {}):
         raise ValueError("alpha is set by alphas (--alpha), not by options")
-    for name, flag in (("progress", progress), ("resume", resume), ("overwrite", overwrite)):
+    flags = {"progress": progress, "resume": resume, "overwrite": overwrite,
+             "force_resume": force_resume}  # fmt: skip
+    for name, flag in flags.items():
         if not isinstance(flag, bool):
             raise ValueError(f"{name} must be True or False, got {flag!r}")
     config = Evaluation(
@@ -155,16 +158,19 @@ def run(
     )  # fmt: skip
     _check(config.policies, config.alphas, config.resolved_scenario())
     if out is None:
-        if resume or overwrite:
+        if resume or overwrite or force_resume:
             raise ValueError("resume and overwrite need out, the directory of the run")
         return _measure(config, None, progress, False)
     path = check_directory(out, "out")
+    resume = resume or force_resume
     with locked(path):
         check_fresh(path, resume, overwrite)
-        return _measure(config, path, progress, resume)
+        return _measure(config, path, progress, resume, force_resume)
 
 
-def _measure(config: Evaluation, out: Path | None, progress: bool, resume: bool) -> Calibration:
+def _measure(
+    config: Evaluation, out: Path | None, progress: bool, resume: bool, force: bool = False
+) -> Calibration:
     """Run the episodes of ``config`` not yet in ``out`` (streamed there), then score them."""
     grid = config.grid()
     sc = grid.scenarios[0]
@@ -174,8 +180,8 @@ def _measure(config: Evaluation, out: Path | None, progress: bool, resume: bool)
     log = None
     if out is not None:
         described = grid.describe()
-        record_scenarios(out, described["scenarios"], resume)
-        record_policies(out, config.policy_definitions(), resume)
+        record_scenarios(out, described["scenarios"], resume, force)
+        record_policies(out, config.policy_definitions(), resume, force)
         log = EpisodeLog(out / "episodes.csv", resume)
 
     def add(outcome: EpisodeOutcome) -> None:

@@ -54,6 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "ends, then write calibration.json, .csv and .png there")  # fmt: skip
     p.add_argument("--resume", action="store_true", help="continue the run in --out DIR")
     p.add_argument("--overwrite", action="store_true", help="start --out DIR afresh")
+    p.add_argument("--force-resume", action="store_true", help="--resume, even where DIR's "
+                   "rows were made by other policy code, checkpoints or settings")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -63,6 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     options = settings(parser, "--option", args.policy_options)
+    args.resume = args.resume or args.force_resume
     for flag in ("resume", "overwrite"):
         if getattr(args, flag) and args.out is None:
             parser.error(f"--{flag} needs --out DIR, the directory of the run")
@@ -79,7 +82,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 args.policy, args.alpha, args.scenario, args.seed, args.episodes,
                 options=options, workers=args.workers, backend=args.backend,
                 address=args.address, out=args.out, progress=not args.quiet,
-                resume=args.resume, overwrite=args.overwrite,
+                resume=args.resume, overwrite=args.overwrite, force_resume=args.force_resume,
                 episode_timeout=args.episode_timeout,
             )  # fmt: skip
         except (ValueError, TypeError, ImportError, DatasetError, BackendUnavailable) as err:

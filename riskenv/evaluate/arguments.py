@@ -70,7 +70,7 @@ def check_run_arguments(args: Mapping[str, Any]) -> None:
     for name in ("options", "overrides"):
         if args[name] is not None and not isinstance(args[name], Mapping):
             raise ValueError(f"{name} must be a dict, got {args[name]!r}")
-    for name in ("plot", "progress", "resume", "overwrite"):
+    for name in ("plot", "progress", "resume", "overwrite", "force_resume"):
         if not isinstance(args[name], bool):
             raise ValueError(f"{name} must be True or False, got {args[name]!r}")
     for name in ("out", "video"):

@@ -130,6 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
             "DIR/trajectories/*.npz) as it finishes; then summary.csv and results.json")),
         ("--resume", dict(action="store_true", help="skip the episodes DIR/episodes.csv holds")),
         ("--overwrite", dict(action="store_true", help="replace an existing DIR/episodes.csv")),
+        ("--force-resume", dict(action="store_true", help="--resume, even where DIR's rows "
+            "were made by other policy code, checkpoints or settings (refused otherwise)")),
         ("--plot", dict(action="store_true", help="also write the figures (PNG) to --out DIR")),
         ("--render", dict(choices=["human"], help="show the run in a window")),
         ("--video", dict(metavar="FILE", help=f"record the run to FILE ({VIDEO_HINT})")),
@@ -143,6 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _check_files(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """``parser.error`` (exit 2) for --plot or --resume without a usable --out DIR."""
+    args.resume = args.resume or args.force_resume
     for flag in ("plot", "resume", "overwrite"):
         if getattr(args, flag) and args.out is None:
             parser.error(f"--{flag} needs --out DIR, the directory of the results")
@@ -271,7 +274,7 @@ def _run(
     try:
         with locked(args.out) if args.out is not None else nullcontext():
             results = execute(config, args.out, not args.quiet, command, resume=args.resume,
-                              overwrite=args.overwrite)  # fmt: skip
+                              overwrite=args.overwrite, force_resume=args.force_resume)  # fmt: skip
             print(
                 results.table(args.columns), flush=True
             )  # first, so that a failing save loses nothing

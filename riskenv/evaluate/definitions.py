@@ -52,13 +52,18 @@ def record_definitions(
     resume: bool = False,
     ignore: tuple[str, ...] = (),
     shared_keys_only: bool = False,
+    force: bool = False,
+    optional: str = "",
 ) -> None:
     """Write ``defined`` ({row name: fields}) to the JSON file ``path``; with ``resume``,
     first refuse (:class:`DatasetError`, naming each differing key, nested ones dotted)
     a ``what`` (``"scenario"``, ``"policy row"``) that the file defines otherwise, since
     its episodes would mix with ones made otherwise. Keys in ``ignore`` may differ; with
     ``shared_keys_only``, so may a key that one side lacks (a field added since). The
-    file's other rows are kept. A resumed directory without scenarios.json is checked
+    file's other rows are kept. Keys under ``optional`` (a dotted prefix) are compared
+    only when both sides have them (a file written before they were recorded). With
+    ``force`` nothing is refused: the new definitions are recorded. A resumed directory
+    without scenarios.json is checked
     against the scenarios its results.json records (a finished run's); one without
     either (an older, interrupted run) is taken as it is."""
     now = json.loads(json.dumps(to_json(defined)))  # tuples as lists, as read back
@@ -66,18 +71,23 @@ def record_definitions(
     compared, source = earlier, path
     if resume and not path.exists() and what == "scenario":  # lost: results.json has them too
         compared, source = _finished_scenarios(path.parent), path.parent / "results.json"
-    for name in sorted(now.keys() & compared.keys()):
+    for name in sorted(now.keys() & compared.keys()) if not force else ():
         old, new = flat(compared[name]), flat(now[name])
         keys = [k for k in dict.fromkeys([*old, *new]) if k not in ignore]
         if shared_keys_only:
             keys = [k for k in keys if k in old and k in new]
+        if optional:
+            keys = [k for k in keys if not k.startswith(optional) or (k in old and k in new)]
         changed = [k for k in keys if old.get(k) != new.get(k)]
         if changed:
             diff = ", ".join(f"{k}={old.get(k)!r} there, {new.get(k)!r} now" for k in changed)
+            code = any(k.startswith("fingerprint.") for k in changed)
+            made = "made by other code or files" if code else "with other settings"
             raise DatasetError(
-                f"{path.parent / 'episodes.csv'} holds episodes of {what} {name!r} with "
-                f"other settings ({diff}; as {source.name} records): resume with the same "
-                "settings, or start afresh (--overwrite, or another --out)"
+                f"{path.parent / 'episodes.csv'} holds episodes of {what} {name!r} {made} "
+                f"({diff}; as {source.name} records): resume with the same "
+                "settings, start afresh (--overwrite, or another --out), or pass "
+                "--force-resume (force_resume=True) to add to them all the same"
             )
     write_json(path, {**earlier, **now})
 
@@ -127,14 +137,21 @@ def recorded_names(directory: Path, grid: Sweep) -> Sweep:
     return dataclasses.replace(grid, scenarios=tuple(named))
 
 
-def record_scenarios(directory: Path, defined: dict[str, Any], resume: bool = False) -> None:
+def record_scenarios(
+    directory: Path, defined: dict[str, Any], resume: bool = False, force: bool = False
+) -> None:
     """``directory/scenarios.json`` of ``defined`` ({name: scenario fields}), checked on
-    ``resume`` (:func:`record_definitions`; a scenario's default ``seed`` may differ:
-    each episode's seed is in its key)."""
-    record_definitions(directory / SCENARIOS_FILE, defined, "scenario", resume, ("seed",), True)
+    ``resume`` unless ``force`` (:func:`record_definitions`; a scenario's default
+    ``seed`` may differ: each episode's seed is in its key)."""
+    path = directory / SCENARIOS_FILE
+    record_definitions(path, defined, "scenario", resume, ("seed",), True, force)
 
 
-def record_policies(directory: Path, defined: dict[str, Any], resume: bool = False) -> None:
-    """``directory/policies.json`` of ``defined`` ({row name: {"policy", "options"}}),
-    checked on ``resume`` (:func:`record_definitions`)."""
-    record_definitions(directory / POLICIES_FILE, defined, "policy row", resume)
+def record_policies(
+    directory: Path, defined: dict[str, Any], resume: bool = False, force: bool = False
+) -> None:
+    """``directory/policies.json`` of ``defined`` ({row name: {"policy", "options",
+    "fingerprint"}}), checked on ``resume`` unless ``force`` (:func:`record_definitions`;
+    a fingerprint only if the file has one)."""
+    path = directory / POLICIES_FILE
+    record_definitions(path, defined, "policy row", resume, force=force, optional="fingerprint.")

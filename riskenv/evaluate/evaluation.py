@@ -46,6 +46,7 @@ from riskenv.envs import registry
 from riskenv.episodes.records import EpisodeOutcome, EpisodeTask, aggregate, group_records
 from riskenv.evaluate.arguments import check_run_arguments, check_timeout, plain_options
 from riskenv.evaluate.definitions import record_policies, record_scenarios, recorded_names
+from riskenv.evaluate.fingerprint import fingerprint
 from riskenv.results.dataset import EpisodeLog
 from riskenv.results.figures import draw_figures
 from riskenv.results.files import run_meta
@@ -249,6 +250,7 @@ class Evaluation:
             definitions[entry.label] = {
                 "policy": entry.name,
                 "options": plain_options(dict(resolved)),
+                "fingerprint": fingerprint(entry.name, dict(resolved)),
             }
         return definitions
 
@@ -274,6 +276,7 @@ def run(
     resume: bool = False,
     episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT_S,
     overwrite: bool = False,
+    force_resume: bool = False,
 ) -> Results:
     """Evaluate ``policies`` × ``alphas`` on ``scenario``, or the grid of ``sweep`` (a
     :class:`Sweep` or a sweep file); see :class:`Evaluation`.
@@ -282,7 +285,9 @@ def run(
     finishes), then summary.csv and results.json; ``resume`` skips the episodes
     out/episodes.csv holds without an error; an out/episodes.csv that holds episodes
     is refused (``ValueError``) unless ``resume`` or ``overwrite`` (start afresh) is
-    given, as on the command line; ``plot`` adds the PNG figures there and
+    given, as on the command line; a resume is refused where out's rows were made by
+    other policy code or files (:mod:`riskenv.evaluate.fingerprint`) or settings,
+    unless ``force_resume`` (which resumes); ``plot`` adds the PNG figures there and
     needs ``out``. ``progress`` shows a tqdm bar on stderr when there is more than one
     episode. Rows hold the success rate and the NaN-aware means (± Student-t 95%
     half-width, ``*_ci95``, with several episodes) of the paper's columns: NaN values,
@@ -309,7 +314,7 @@ def run(
         backend=backend, address=address, episode_timeout=episode_timeout,
     )  # fmt: skip
     return evaluate(config, out=out, plot=plot, progress=progress, resume=resume,
-                    overwrite=overwrite)  # fmt: skip
+                    overwrite=overwrite, force_resume=force_resume)  # fmt: skip
 
 
 def evaluate(
@@ -320,15 +325,16 @@ def evaluate(
     command: str | None = None,
     resume: bool = False,
     overwrite: bool = False,
+    force_resume: bool = False,
 ) -> Results:
     """:func:`execute` ``config``, then save the summary, results.json and (``plot``) the
     figures to ``out``."""
     if plot and out is None:
         raise ValueError("plot=True needs out, the directory the figures are written to")
     if out is None:
-        return execute(config, out, progress, command, resume, overwrite)
+        return execute(config, out, progress, command, resume, overwrite, force_resume)
     with locked(out):  # one run writes out at a time, from the first episode to the figures
-        results = execute(config, out, progress, command, resume, overwrite)
+        results = execute(config, out, progress, command, resume, overwrite, force_resume)
         return replace(results, files=tuple(save(results, out, plot)))
 
 
@@ -348,13 +354,16 @@ def execute(
     command: str | None = None,
     resume: bool = False,
     overwrite: bool = False,
+    force_resume: bool = False,
 ) -> Results:
     """Run the episodes of ``config`` (with ``resume``, those not yet done in
     ``out/episodes.csv``; an episodes.csv holding episodes needs ``resume`` or
     ``overwrite``), each appended to ``out`` as it finishes, and aggregate them
     into rows (with ``out``, every episode of the file). Nothing else is saved yet:
     :meth:`Results.save` with ``episodes=False`` does. ``command`` is recorded in
-    ``meta`` (default: this interpreter's command line)."""
+    ``meta`` (default: this interpreter's command line). ``force_resume``: resume even
+    where out's rows were made otherwise."""
+    resume = resume or force_resume
     for name, flag in (("resume", resume), ("overwrite", overwrite)):
         if flag and out is None:
             raise ValueError(f"{name} needs out, the directory whose episodes.csv it continues")
@@ -362,11 +371,16 @@ def execute(
         return _execute(config, None, progress, command, resume)
     with locked(out):  # DirectoryLocked (exit 2 in the CLI) if another run holds it
         check_fresh(out, resume, overwrite)
-        return _execute(config, Path(out), progress, command, resume)
+        return _execute(config, Path(out), progress, command, resume, force_resume)
 
 
 def _execute(
-    config: Evaluation, out: Path | None, progress: bool, command: str | None, resume: bool
+    config: Evaluation,
+    out: Path | None,
+    progress: bool,
+    command: str | None,
+    resume: bool,
+    force: bool = False,
 ) -> Results:
     grid = config.grid()
     if resume and out is not None:  # an older run may have named an overridden scenario otherwise
@@ -376,8 +390,8 @@ def _execute(
                            config.episode_timeout)  # fmt: skip
     described = grid.describe()
     if out is not None:
-        record_scenarios(out, described["scenarios"], resume)
-        record_policies(out, config.policy_definitions(), resume)
+        record_scenarios(out, described["scenarios"], resume, force)
+        record_policies(out, config.policy_definitions(), resume, force)
     log = EpisodeLog(out / "episodes.csv", resume) if out is not None else None
     place = grid.placer()
     try:
