@@ -11,7 +11,9 @@ import numpy as np
 
 
 class Steady:
-    """Drives at the goal at full speed; notes its PID in ``log`` at every reset."""
+    """Drives at the goal at full speed; notes its PID in ``log`` at every reset. Hangs
+    on seed ``hang_seed``, and on the seed in the environment variable FAULT_HANG_SEED
+    (which, unlike an option, leaves the row's name as it is)."""
 
     def __init__(self, alpha: float = 0.5, log: str = "", hang_seed: int = -1) -> None:
         self.alpha, self.log, self.hang_seed = alpha, log, hang_seed
@@ -23,7 +25,7 @@ class Steady:
                 f.write(f"{os.getpid()} {seed}\n")
 
     def act(self, observations):
-        if self.seed == self.hang_seed:
+        if self.seed == self.hang_seed or str(self.seed) == os.environ.get("FAULT_HANG_SEED"):
             self.hang()
         actions = {}
         for agent, vector in observations.items():
@@ -109,7 +111,7 @@ class BadStatistics(Steady):
     KINDS: ClassVar[dict] = {
         "fractional": {"solver_failures": 1.5},
         "negative": {"solver_failures": -2},
-        "nan": {"solver_failures": float("nan")},
+        "missing": {"solver_failures": float("nan")},
         "negative-time": {"solve_times_s": [0.001, -0.5]},
         "nan-time": {"solve_times_s": [float("nan")]},
         "infinite": {"safety_interventions": float("inf")},

@@ -80,7 +80,8 @@ class Calibration:
                 "mahalanobis_coverage_after_warmup",
             ):
                 lo, hi = r[f"{key}_ci95"]
-                cells.append(f"{r[key]:.3f} [{lo:.3f}, {hi:.3f}]" if r[key] == r[key] else "—")
+                interval = f" [{lo:.3f}, {hi:.3f}]" if lo == lo and hi == hi else ""
+                cells.append(f"{r[key]:.3f}{interval}" if r[key] == r[key] else "—")
             lines.append("| " + " | ".join(cells) + " |")
         return "\n".join(lines)
 
