@@ -1,4 +1,3 @@
-# ruff: noqa: E501 (a table of cases, one per line)
 """Issue 20, class 7: calibration keeps what it ran: each episode's samples streamed to
 DIR, a resume to the same calibration.json (also after SIGKILL), exit 130/143 on
 signals, a bad --out refused before any episode."""
@@ -68,7 +67,7 @@ def _killed_then_resumed(tmp: Path) -> Outcome:
     p.kill()
     p.wait()
     kept = len(rows(part))
-    again, err = calibrate_cli(*GRID, *_steps(4), "--out", str(part), "--resume")
+    again, _err = calibrate_cli(*GRID, *_steps(4), "--out", str(part), "--resume")
     a = json.loads((whole / "calibration.json").read_text())["rows"]
     b = json.loads((part / "calibration.json").read_text())["rows"]
     ok = code == 0 and again == 0 and a == b and kept == 2

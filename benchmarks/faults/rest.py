@@ -1,4 +1,3 @@
-# ruff: noqa: E501 (a table of cases, one per line)
 """Issue 20, class 8: the rest: os._exit in a policy, a BaseException of a policy's own,
 an episodes.csv that is not UTF-8, report on a directory it cannot write."""
 

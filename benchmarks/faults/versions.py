@@ -80,7 +80,7 @@ def _old_file(tmp: Path) -> Outcome:
             {k: {kk: vv for kk, vv in v.items() if kk != "fingerprint"} for k, v in data.items()}
         )
     )
-    code, err = evaluate(
+    code, _err = evaluate(
         "--policy", "random", "--out", str(out), "--episodes", "2", "--resume", *FAST
     )
     recorded = "fingerprint" in json.loads(path.read_text())["random"]
@@ -93,7 +93,7 @@ def _old_file(tmp: Path) -> Outcome:
 def _unchanged(tmp: Path) -> Outcome:
     out = tmp / "o"
     evaluate("--policy", "random", "--out", str(out), *FAST)
-    code, err = evaluate(
+    code, _err = evaluate(
         "--policy", "random", "--out", str(out), "--episodes", "2", "--resume", *FAST
     )
     return Outcome(code == 0 and len(rows(out)) == 2, f"exit {code}")
