@@ -1,0 +1,176 @@
+"""The Python API as careful as the CLI with a results directory; one writer per
+directory, also between threads; no writing through links; --resume refuses rows made
+by other code or files (issue 20, classes 2, 4 and 5)."""
+
+import json
+import os
+import sys
+import threading
+
+import numpy as np
+import pytest
+
+from riskenv.evaluate import main, run
+from riskenv.evaluate.fingerprint import code_fingerprint, path_fingerprint
+from riskenv.results.dataset import DatasetError
+from riskenv.results.lock import DirectoryLocked, locked
+from riskenv.scenarios import get
+
+STEPS = {"max_steps": 3}
+SHORT = ["--max-steps", "3", "--quiet"]
+
+
+def episodes(out):
+    return (out / "episodes.csv").read_text().splitlines()[1:]
+
+
+def test_run_into_a_directory_of_episodes_needs_resume_or_overwrite(tmp_path):
+    out = tmp_path / "o"
+    run(policies=["random"], out=out, overrides=STEPS)
+    before = (out / "episodes.csv").read_text()
+    with pytest.raises(
+        ValueError,
+        match="episodes.csv already holds episodes: pass --resume "
+        r"\(resume=True\) to continue that run or --overwrite \(overwrite=True\)",
+    ):
+        run(policies=["random"], seed=3, out=out, overrides=STEPS)  # fmt: skip
+    assert (out / "episodes.csv").read_text() == before
+    again = run(policies=["random"], seed=3, out=out, overrides=STEPS, overwrite=True)
+    assert [e.seed for e in again.episodes] == [3] and len(episodes(out)) == 1
+
+
+def test_results_save_refuses_to_replace_results_unless_asked(tmp_path):
+    results = run(policies=["random"], overrides=STEPS)
+    results.save(tmp_path / "o")
+    with pytest.raises(
+        ValueError,
+        match=r"already holds results \(episodes.csv, results.json, "
+        r"summary.csv\): pass overwrite=True",
+    ):
+        results.save(tmp_path / "o")  # fmt: skip
+    assert len(results.save(tmp_path / "o", overwrite=True)) == 4  # and a trajectory
+
+
+def test_a_numpy_override_names_the_row_as_the_cli_does_and_resumes_it(tmp_path):
+    out = tmp_path / "o"
+    first = run(policies=["random"], out=out, overrides={**STEPS, "sigma_meas": np.float64(0.5)})
+    assert first.rows[0]["scenario"] == "paper-3r2o[sigma_meas=0.5,max_steps=3]"
+    assert main(["--policy", "random", "--set", "sigma_meas=0.5", "--out", str(out),
+                 "--resume", "--episodes", "2", *SHORT]) == 0  # fmt: skip
+    assert len(episodes(out)) == 2  # one row, resumed: not two rows
+    named = run(policies=["mpc"], options={"horizon": np.int64(6)}, overrides=STEPS)
+    assert named.rows[0]["policy"] == "mpc[horizon=6]"
+
+
+def test_two_threads_of_one_process_cannot_share_a_directory(tmp_path):
+    out, errors = tmp_path / "o", []
+
+    def write(seed):
+        try:
+            run(
+                policies=["random"], episodes=3, seed=seed, out=out, overrides=STEPS, overwrite=True
+            )
+        except DirectoryLocked as err:
+            errors.append(str(err))
+
+    threads = [threading.Thread(target=write, args=(s,)) for s in (0, 10)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == [f"{out} is in use by another thread of this process; wait for it to "
+                      "finish, or use another --out"]  # fmt: skip
+    seeds = sorted(line.split(",")[3] for line in episodes(out))
+    assert seeds in (["0", "1", "2"], ["10", "11", "12"])
+
+
+def test_the_lock_is_reentrant_in_its_own_thread(tmp_path):
+    with locked(tmp_path), locked(tmp_path):
+        assert run(policies=["random"], out=tmp_path, overrides=STEPS).rows[0]["episodes"] == 1
+
+
+@pytest.mark.parametrize("entry", [".lock", "episodes.csv", "results.json", "scenarios.json",
+                                   "trajectories"])  # fmt: skip
+def test_an_entry_that_is_a_link_is_refused_and_its_target_kept(tmp_path, entry, capsys):
+    victim, out = tmp_path / "victim", tmp_path / "o"
+    victim.write_text("precious")
+    out.mkdir()
+    os.symlink(victim, out / entry)
+    with pytest.raises(SystemExit) as stop:
+        main(["--policy", "random", "--out", str(out), "--overwrite", *SHORT])
+    assert stop.value.code == 2
+    assert f"{out / entry} is a symbolic link" in capsys.readouterr().err
+    assert victim.read_text() == "precious"
+
+
+def test_a_lost_scenarios_json_is_checked_against_results_json(tmp_path):
+    mine = get("paper-3r2o").replace(name="mine", max_steps=3)
+    run(policies=["random"], scenario=mine, out=tmp_path)
+    (tmp_path / "scenarios.json").unlink()
+    with pytest.raises(
+        DatasetError,
+        match=r"holds episodes of scenario 'mine' with other "
+        r"settings \(max_steps=3 there, 4 now; as results.json records\)",
+    ):
+        run(policies=["random"], scenario=mine.replace(max_steps=4), out=tmp_path, resume=True)  # fmt: skip
+    run(policies=["random"], scenario=mine, episodes=2, out=tmp_path, resume=True)
+    assert len(episodes(tmp_path)) == 2
+
+
+POLICY = """import numpy as np
+class Driver:
+    def __init__(self, weights=""):
+        self.weights = weights
+    def reset(self, env, seed=None):
+        self.sc = env.scenario
+    def act(self, observations):
+        return {{a: np.zeros(2) for a in observations}}  # {note}
+"""
+
+
+@pytest.fixture
+def versioned(tmp_path, monkeypatch):
+    """A policy module in tmp_path and a weights file it takes: (spec, module, weights)."""
+    module = tmp_path / f"versioned_{abs(hash(str(tmp_path))) % 10**8}.py"
+    module.write_text(POLICY.format(note="first"))
+    weights = tmp_path / "weights.bin"
+    weights.write_bytes(b"one")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    yield f"{module.stem}:Driver", module, weights
+    sys.modules.pop(module.stem, None)
+
+
+@pytest.mark.parametrize("change", ["code", "weights"])
+def test_resume_refuses_rows_of_other_code_or_files_unless_forced(tmp_path, versioned, change,
+                                                                  capsys):  # fmt: skip
+    spec, module, weights = versioned
+    out = tmp_path / "o"
+    argv = ["--policy", spec, "--option", f"weights={weights}", "--out", str(out), *SHORT]
+    assert main(argv) == 0
+    recorded = json.loads((out / "policies.json").read_text())
+    [row] = recorded.values()
+    assert row["fingerprint"] == {
+        "code": code_fingerprint(spec),
+        "weights": path_fingerprint(weights),
+    }
+    if change == "code":
+        module.write_text(POLICY.format(note="second"))
+    else:
+        weights.write_bytes(b"two, retrained in place")
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        main([*argv, "--episodes", "2", "--resume"])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and "made by other code or files (fingerprint." in err
+    assert "--force-resume" in err and len(episodes(out)) == 1
+    assert main([*argv, "--episodes", "2", "--force-resume"]) == 0
+    assert len(episodes(out)) == 2
+
+
+def test_path_fingerprint_follows_the_contents_of_a_directory(tmp_path):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "model.zip").write_bytes(b"w1")
+    first = path_fingerprint(tmp_path / "a")
+    (tmp_path / "a" / "model.zip").write_bytes(b"w2")
+    assert path_fingerprint(tmp_path / "a") != first
+    assert first.startswith("sha256:") and len(first) == 7 + 16
