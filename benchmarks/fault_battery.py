@@ -5,7 +5,11 @@
 Each case is a bad input (or a valid edge case) of one class: CLI flags, sweep files,
 ``run()`` arguments, Scenario fields, actions, ORCA maths, corrupt files in a results
 directory, and process faults (a held lock, a hang, signals, also on Ray, where no
-process of the run may outlive it, an unreachable Ray). A case passes when the outcome
+process of the run may outlive it, an unreachable Ray); and, from issue 20: records
+that must read back (``records``), the Python API's directory handling (``api``), the
+lock and links (``lock``), calibration that keeps its run (``calibrate-run``) and
+scores only what it can measure (``calibration``), bounded time (``limits``),
+resumes across versions (``versions``) and the rest (``rest``). A case passes when the outcome
 is the expected one:
 
 * ``error``: a clear error: the CLI exits 2 (or 1 for a fault during the run) with a
@@ -40,7 +44,7 @@ OUT = Path(__file__).resolve().parent / "results" / "fault_battery.json"
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the battery; 0 if at least 98% pass."""
+    """Run the battery; 0 if every case passes."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--only", nargs="+", choices=list(CLASSES), help="run these classes only")
     p.add_argument("--list", action="store_true", help="list the cases and stop")
@@ -78,12 +82,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {kind} | {total} | {ok} |")
     passed = sum(r["passed"] for r in results)
     rate = passed / len(results)
-    print(f"\n{passed} of {len(results)} passed: {100 * rate:.1f}% (target >= 98%)")
+    print(f"\n{passed} of {len(results)} passed: {100 * rate:.1f}% (target: all)")
     OUT.parent.mkdir(exist_ok=True)
     OUT.write_text(
         json.dumps({"passed": passed, "cases": len(results), "results": results}, indent=1)
     )
-    return 0 if rate >= 0.98 else 1
+    return 0 if passed == len(results) else 1
 
 
 if __name__ == "__main__":

@@ -174,3 +174,17 @@ def test_path_fingerprint_follows_the_contents_of_a_directory(tmp_path):
     (tmp_path / "a" / "model.zip").write_bytes(b"w2")
     assert path_fingerprint(tmp_path / "a") != first
     assert first.startswith("sha256:") and len(first) == 7 + 16
+
+
+def test_a_lost_scenarios_json_of_an_interrupted_run_is_refused_unless_forced(tmp_path):
+    run(policies=["random"], out=tmp_path, overrides=STEPS)
+    for name in ("results.json", "summary.csv", "scenarios.json"):  # as a killed run leaves it
+        (tmp_path / name).unlink()
+    with pytest.raises(
+        DatasetError,
+        match=r"scenarios.json is missing, though .* was made by a "
+        r"riskenv that writes it \(its policies.json has fingerprints\)",
+    ):
+        run(policies=["random"], episodes=2, out=tmp_path, overrides=STEPS, resume=True)  # fmt: skip
+    forced = run(policies=["random"], episodes=2, out=tmp_path, overrides=STEPS, force_resume=True)
+    assert forced.meta["resumed_episodes"] == 1 and (tmp_path / "scenarios.json").is_file()

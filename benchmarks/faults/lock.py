@@ -89,6 +89,13 @@ def _lost_definitions(tmp: Path) -> None:
     run(policies=["random"], scenario=mine.replace(max_steps=4), out=tmp / "o", resume=True)
 
 
+def _lost_after_kill(tmp: Path) -> None:
+    run(policies=["random"], out=tmp / "o", overrides=STEPS)
+    for name in ("results.json", "summary.csv", "scenarios.json"):  # as a killed run leaves it
+        (tmp / "o" / name).unlink()
+    run(policies=["random"], episodes=2, out=tmp / "o", overrides={"max_steps": 4}, resume=True)
+
+
 def lock_cases() -> list[Case]:
     return [
         Case("lock", "two threads, one DIR", _threads, "ok"),

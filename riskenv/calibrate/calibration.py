@@ -10,17 +10,24 @@ inside κ(α)·σ_max,k of the predicted mean (the paper's disc, §3.4) and insi
 α-ellipse of the full covariance (Mahalanobis). The maths and the categories are in
 :mod:`riskenv.calibrate.coverage`; predictions come through the protocol of
 :func:`riskenv.policy.obstacle_predictions`; ground truth, manoeuvres included, from
-the episode record. Writes ``DIR/calibration.json``, ``DIR/calibration.csv`` and
-``DIR/calibration.png`` (reliability diagram and coverage against k).
+the episode record. As each episode ends, its samples go to ``DIR/samples/`` and its
+row to ``DIR/episodes.csv`` (:mod:`riskenv.calibrate.store`; the harness's files, with
+``scenarios.json`` and ``policies.json``), so that an interrupted run resumes
+(``--resume``) to the calibration an uninterrupted one gives; then it writes
+``DIR/calibration.json``, ``DIR/calibration.csv`` and ``DIR/calibration.png``
+(reliability diagram and coverage against k).
 
 ``calibration.json``: ``{"schema": 1, "rows": [...], "meta": {...}}``. Each row:
-``policy``, ``scenario``, ``alpha``, ``episodes``, ``samples``, ``coverage`` and
-``coverage_ci95`` ([low, high]), the same for ``coverage_first_cycles``,
+``policy``, ``scenario``, ``alpha``, ``episodes``, ``samples``, ``unscored_samples``
+(predictions that could not be measured: non-finite, or an invalid covariance; left
+out), ``coverage`` and ``coverage_ci95`` ([low, high]; ``null`` with fewer than two
+episodes), the same for ``coverage_first_cycles``,
 ``coverage_after_warmup``, ``coverage_after_manoeuvre`` and
 ``coverage_undisturbed`` (each with ``samples_<category>``), ``by_step`` (coverage per
 k = 1 … N), all of these again prefixed ``mahalanobis_`` for the ellipse,
 ``manoeuvres`` (events per kind over the episodes), ``episodes_with_collision`` and
-``failed_episodes``. ``calibration.csv`` holds the scalar columns.
+``failed_episodes`` (their errors are in ``meta.failed_episodes``). ``calibration.csv``
+holds the scalar columns.
 """
 
 from __future__ import annotations

@@ -118,7 +118,8 @@ def build_parser() -> argparse.ArgumentParser:
         ("--episode-timeout", dict(type=timeout_arg, metavar="SECONDS",
             default=DEFAULT_EPISODE_TIMEOUT_S, help="an episode running longer is stopped and "
             f"recorded with the error EpisodeTimeout; default {DEFAULT_EPISODE_TIMEOUT_S:g}, "
-            "0 for no limit")),
+            "0 for no limit; with one worker a call that never returns cannot be stopped "
+            "(use --workers 2)")),
         ("--workers", dict(type=count_arg("workers"), metavar="N",
             help="processes (local; default 1) or CPUs of a Ray started for the run "
             "(default all)")),

@@ -63,9 +63,9 @@ def record_definitions(
     file's other rows are kept. Keys under ``optional`` (a dotted prefix) are compared
     only when both sides have them (a file written before they were recorded). With
     ``force`` nothing is refused: the new definitions are recorded. A resumed directory
-    without scenarios.json is checked
-    against the scenarios its results.json records (a finished run's); one without
-    either (an older, interrupted run) is taken as it is."""
+    without scenarios.json is checked against the scenarios its results.json records (a
+    finished run's); one without either is refused if made by this version
+    (:func:`record_scenarios`), else (an older, interrupted run) taken as it is."""
     now = json.loads(json.dumps(to_json(defined)))  # tuples as lists, as read back
     earlier = _earlier(path) if resume and path.is_file() else {}
     compared, source = earlier, path
@@ -144,7 +144,27 @@ def record_scenarios(
     ``resume`` unless ``force`` (:func:`record_definitions`; a scenario's default
     ``seed`` may differ: each episode's seed is in its key)."""
     path = directory / SCENARIOS_FILE
+    if resume and not force and not path.exists() and _made_here(directory):
+        raise DatasetError(
+            f"{path} is missing, though {directory} was made by a riskenv that writes it "
+            "(its policies.json has fingerprints): its episodes cannot be checked against "
+            "these settings; restore the file, start afresh (--overwrite, or another "
+            "--out), or pass --force-resume (force_resume=True) to add to them all the same"
+        )
     record_definitions(path, defined, "scenario", resume, ("seed",), True, force)
+
+
+def _made_here(directory: Path) -> bool:
+    """Whether ``directory`` holds episodes and a policies.json with fingerprints, but no
+    results.json: a run of this version (which writes scenarios.json first), interrupted."""
+    log, policies = directory / "episodes.csv", directory / POLICIES_FILE
+    if (directory / "results.json").exists() or not log.is_file() or not log.stat().st_size:
+        return False
+    try:
+        rows = json.loads(policies.read_text(encoding="utf-8"))
+        return any(isinstance(r, dict) and "fingerprint" in r for r in rows.values())
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def record_policies(
