@@ -72,7 +72,8 @@ def test_an_address_that_accepts_but_does_not_speak_grpc_is_refused_in_seconds()
     server = socket.socket()
     server.bind(("127.0.0.1", 0))
     server.listen()
-    threading.Thread(target=server.accept, daemon=True).start()
+    held = []  # the accepted connection stays open (and silent) until the end
+    threading.Thread(target=lambda: held.append(server.accept()), daemon=True).start()
     address = f"127.0.0.1:{server.getsockname()[1]}"
     began = time.monotonic()
     try:
@@ -85,6 +86,18 @@ def test_an_address_that_accepts_but_does_not_speak_grpc_is_refused_in_seconds()
     finally:
         server.close()
     assert time.monotonic() - began < 5
+
+
+def test_a_server_that_resets_the_connection_is_not_taken_for_ray():
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    threading.Thread(target=lambda: server.accept()[0].close(), daemon=True).start()
+    try:
+        with pytest.raises(BackendUnavailable, match="does not answer as a Ray cluster does"):
+            check_reachable(f"127.0.0.1:{server.getsockname()[1]}", timeout=2.0)
+    finally:
+        server.close()
 
 
 def test_an_http_server_is_not_taken_for_ray():

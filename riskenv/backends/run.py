@@ -287,12 +287,13 @@ def check_reachable(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) -> Non
             f"Ray address must be host:port or ray://host:port, got {address!r}"
         )
     try:
-        with socket.create_connection((host, int(port)), timeout=timeout) as conn:
-            speaks = _speaks_grpc(conn)
+        conn = socket.create_connection((host, int(port)), timeout=timeout)
     except OSError as err:
         raise BackendUnavailable(
             f"cannot reach the Ray cluster at {address!r} within {timeout:g} s: {err}"
         ) from None
+    with conn:
+        speaks = _speaks_grpc(conn)
     if not speaks:
         raise BackendUnavailable(
             f"{address!r} accepts a connection but does not answer as a Ray cluster does "
@@ -309,15 +310,15 @@ def _speaks_grpc(conn: socket.socket) -> bool:
     """Whether the server on ``conn`` answers the HTTP/2 preface with a SETTINGS frame,
     as every gRPC server (Ray's GCS, the Ray client server) does; ``False`` for one
     that stays silent, closes, or answers otherwise (an HTTP/1 server, not Ray)."""
-    conn.sendall(HTTP2_PREFACE)
     head = b""
     try:
+        conn.sendall(HTTP2_PREFACE)
         while len(head) < 9:
             chunk = conn.recv(9 - len(head))
             if not chunk:
                 return False
             head += chunk
-    except TimeoutError:
+    except OSError:  # silent past the timeout, or it reset the connection
         return False
     return head[3] == 4  # the frame type: SETTINGS
 
