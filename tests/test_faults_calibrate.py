@@ -127,3 +127,11 @@ def test_failed_episodes_are_named_with_their_error(capsys):
     assert ("episode fault_policies:Predicts[hang_seed=3] α 0.9 paper-3r2o seed 3 failed: "
             "EpisodeTimeout: the episode ran longer than the episode timeout of 1 s") in err  # fmt: skip
     assert "1 episode(s) failed and were left out of the coverage" in err
+
+
+def test_overrides_reach_the_scenario_and_name_it():
+    row = calibrate.run("fault_policies:Predicts", 0.9, seed=3, episodes=1,
+                        overrides={"max_steps": np.int64(10)}).rows[0]  # fmt: skip
+    assert row["scenario"] == "paper-3r2o[max_steps=10]"
+    with pytest.raises(ValueError, match=r"overrides must be a dict of Scenario fields, got \[1\]"):
+        calibrate.run("mpc", 0.9, episodes=1, overrides=[1])

@@ -129,6 +129,7 @@ def run(
     episodes: int = 100,
     *,
     options: dict[str, Any] | None = None,
+    overrides: dict[str, Any] | None = None,
     workers: int | None = None,
     backend: str = "local",
     address: str | None = None,
@@ -142,7 +143,9 @@ def run(
     """Measure the coverage of ``policies`` on ``scenario``; see the module docstring.
 
     ``options`` go to every policy that takes them, e.g. ``{"belief": {"model": "cv"}}``
-    for the paper's filter; an option that none of them takes is an error. The
+    for the paper's filter; an option that none of them takes is an error.
+    ``overrides``: Scenario fields to replace (the scenario is then named by them, as in
+    :func:`riskenv.evaluate.run`). The
     arguments are checked as :func:`riskenv.evaluate.run` checks them (``ValueError``
     naming the bad value), before any episode runs. ``out``: each episode's samples go
     to ``out/samples/`` and its row to ``out/episodes.csv`` as it ends (the files of
@@ -161,7 +164,8 @@ def run(
         if not isinstance(flag, bool):
             raise ValueError(f"{name} must be True or False, got {flag!r}")
     config = Evaluation(
-        policies, alphas, scenario, seed, episodes, options=options or {}, workers=workers,
+        policies, alphas, scenario, seed, episodes, options=options or {},
+        overrides=overrides or {}, workers=workers,
         backend=backend, address=address, episode_timeout=episode_timeout,
     )  # fmt: skip
     _check(config.policies, config.alphas, config.resolved_scenario())
