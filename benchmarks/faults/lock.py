@@ -118,4 +118,10 @@ def lock_cases() -> list[Case]:
             api_case(_lost_definitions, mentions="results.json records"),
             "error",
         ),
+        Case(
+            "lock",
+            "scenarios.json lost by an interrupted run",
+            api_case(_lost_after_kill, mentions="scenarios.json is missing"),
+            "error",
+        ),
     ]
