@@ -14,7 +14,7 @@ from typing import Any
 
 from riskenv.checks import check_alpha, check_count, is_real
 from riskenv.results.files import to_json
-from riskenv.scenarios.scenario import Scenario
+from riskenv.scenarios.scenario import Scenario, unknown_fields
 
 GRID_ARGUMENTS = {
     "policies": ("mpc",),
@@ -27,14 +27,23 @@ GRID_ARGUMENTS = {
 """The arguments of ``run()`` that a sweep replaces, with their defaults."""
 
 
+MAX_TIMEOUT_S = 1e7
+"""The longest episode timeout (s, about 115 days): the timers of every backend take it."""
+
+
 def check_timeout(value: Any) -> float | None:
     """The episode timeout in seconds, ``None`` for no limit (``None``, 0 or inf);
-    ``ValueError`` unless a number >= 0."""
+    ``ValueError`` unless a number >= 0 and at most :data:`MAX_TIMEOUT_S`."""
     if value is None:
         return None
     if not is_real(value) or math.isnan(value) or value < 0:
         raise ValueError(
             f"episode_timeout must be a number of seconds > 0 (0 or None: no limit), got {value!r}"
+        )
+    if math.isfinite(value) and value > MAX_TIMEOUT_S:
+        raise ValueError(
+            f"episode_timeout must be at most {MAX_TIMEOUT_S:g} s (0 or None: no limit), "
+            f"got {value!r}"
         )
     return None if value == 0 or math.isinf(value) else float(value)
 
@@ -61,7 +70,7 @@ def check_run_arguments(args: Mapping[str, Any]) -> None:
     for name in ("options", "overrides"):
         if args[name] is not None and not isinstance(args[name], Mapping):
             raise ValueError(f"{name} must be a dict, got {args[name]!r}")
-    for name in ("plot", "progress", "resume"):
+    for name in ("plot", "progress", "resume", "overwrite", "force_resume"):
         if not isinstance(args[name], bool):
             raise ValueError(f"{name} must be True or False, got {args[name]!r}")
     for name in ("out", "video"):
@@ -103,10 +112,15 @@ def _plain(value: Any) -> Any:
 
 def timeout_arg(text: str) -> float | None:
     """``--episode-timeout``: seconds >= 0, 0 for no limit (``None``)."""
+    message = f"episode-timeout must be a number of seconds >= 0 (0: no limit), got {text!r}"
     try:
-        return check_timeout(float(text))
+        value = float(text)
+        if value > MAX_TIMEOUT_S and math.isfinite(value):
+            message = (
+                f"episode-timeout must be at most {MAX_TIMEOUT_S:g} s (0: no limit), got {text!r}"
+            )
+        return check_timeout(value)
     except ValueError:
-        message = f"episode-timeout must be a number of seconds >= 0 (0: no limit), got {text!r}"
         raise argparse.ArgumentTypeError(message) from None
 
 
@@ -168,3 +182,17 @@ def settings(
             parser.error(f"{flag} {key} is given twice ({out[key]!r} and {value!r})")
         out[key] = value
     return out
+
+
+def scenario_settings(
+    parser: argparse.ArgumentParser, pairs: Sequence[tuple[str, Any]] | None
+) -> dict[str, Any]:
+    """The Scenario fields of ``--set`` (evaluate's and calibrate's); exit 2 naming an
+    unknown field or ``name`` (a scenario's name follows from its settings)."""
+    overrides = settings(parser, "--set", pairs)
+    unknown = unknown_fields(overrides, "--set field")
+    if unknown:
+        parser.error(unknown)
+    if "name" in overrides:
+        parser.error("--set name: a scenario's name follows from its settings")
+    return overrides
