@@ -72,8 +72,9 @@ def test_the_training_defaults_are_the_shipped_first_stage_but_for_its_seed():
         training = training["init"]
     first = training["config"]
     defaults = json.loads(json.dumps(asdict(TrainConfig(seed=first["seed"]))))
-    # stage 0 was trained before --init and the extractors existed (its was SB3's flat one)
-    assert set(defaults) - set(first) <= {"init", "extractor", "width"}
+    # stage 0 was trained before --init, the extractors (its was SB3's flat one) and
+    # model selection over several scenes (validate) existed
+    assert set(defaults) - set(first) <= {"init", "extractor", "width", "validate"}
     assert defaults["extractor"] == "flat"
     # settings added since (the belief's model and manoeuvre noise) are absent from it
     assert first == _restricted(defaults, first)

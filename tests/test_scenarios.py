@@ -14,7 +14,13 @@ PAPER = ["paper-3r2o", "paper-5r2o", "paper-5r4o"]
 
 
 def test_presets_are_the_documented_ones():
-    assert scenarios.names() == ["circle-8", "crossing", *PAPER]
+    assert scenarios.names() == [
+        "circle-8",
+        "crossing",
+        *PAPER,
+        "paper-5r4o-lidar",
+        "paper-5r4o-rb",
+    ]
     assert scenarios.families() == ["circle-N", "random-NrMo"]
 
 

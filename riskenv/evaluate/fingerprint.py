@@ -25,7 +25,7 @@ def code_fingerprint(spec: str) -> str:
     factory = registry.load(spec)
     try:
         source = inspect.getsourcefile(factory)
-    except TypeError:
+    except (TypeError, OSError):  # a builtin, or a class of python -c (no source file)
         source = None
     if source and os.path.isfile(source):
         return "sha256:" + hashlib.sha256(Path(source).read_bytes()).hexdigest()[:16]
