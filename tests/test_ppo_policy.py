@@ -219,3 +219,24 @@ def test_without_the_learn_extra_ppo_names_the_install_command():
                           timeout=120, check=False)  # fmt: skip
     assert done.returncode == 2
     assert "the 'learn' extra" in done.stderr and "pip install torch==2.13.0" in done.stderr
+
+
+def test_the_generalist_checkpoint_loads_and_stores_how_it_was_made():
+    # one network for any team size: deepsets over 7 robot and 6 obstacle slots
+    from pathlib import Path
+
+    from riskenv.envs import registry
+
+    generalist = Path(checkpoints.__file__).parent / "generalist"
+    training = json.loads((generalist / checkpoints.META).read_text())["training"]
+    assert training["command"].startswith("python -m baselines.ppo train --init ")
+    assert training["init"]["command"].startswith("python -m baselines.ppo imitate ")
+    assert training["config"]["extractor"] == "deepsets"
+    for scene in ("paper-3r2o", "circle-8"):
+        env = riskenv.parallel_env(scene, max_steps=3)
+        obs, _ = env.reset(seed=5)
+        policy = registry.make("ppo", checkpoint=str(generalist))
+        policy.reset(env, 5)
+        actions = policy.act(obs)
+        assert set(actions) == set(env.agents)
+        assert all(np.all(np.abs(a) <= env.scenario.v_max) for a in actions.values())
