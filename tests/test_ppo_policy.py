@@ -73,9 +73,10 @@ def test_the_training_defaults_are_the_shipped_first_stage_but_for_its_seed():
     first = training["config"]
     defaults = json.loads(json.dumps(asdict(TrainConfig(seed=first["seed"]))))
     # stage 0 was trained before --init, the extractors (its was SB3's flat one) and
-    # model selection over several scenes (validate) existed
-    assert set(defaults) - set(first) <= {"init", "extractor", "width", "validate"}
-    assert defaults["extractor"] == "flat"
+    # model selection over several scenes (validate) and the curriculum existed
+    new = {"init", "extractor", "width", "validate", "curriculum"}
+    assert set(defaults) - set(first) <= new
+    assert defaults["extractor"] == "flat" and defaults["curriculum"] is None
     # settings added since (the belief's model and manoeuvre noise) are absent from it
     assert first == _restricted(defaults, first)
     assert defaults["init"] is None
@@ -240,3 +241,10 @@ def test_the_generalist_checkpoint_loads_and_stores_how_it_was_made():
         actions = policy.act(obs)
         assert set(actions) == set(env.agents)
         assert all(np.all(np.abs(a) <= env.scenario.v_max) for a in actions.values())
+
+
+def test_building_a_policy_sets_torch_to_one_thread(shipped_policy):
+    torch = pytest.importorskip("torch")
+    torch.set_num_threads(2)
+    PPOPolicy()
+    assert torch.get_num_threads() == 1  # a small net: threads cost more than they give

@@ -82,6 +82,18 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--init", metavar="CHECKPOINT",
                    help="start from this checkpoint's network (fine-tuning) instead of "
                         "random weights; the network flags default to its")  # fmt: skip
+    t.add_argument("--curriculum", action="store_true",
+                   help="train on the curriculum's levels (2-3 robots with 0-2 obstacles, "
+                   "then 2-5 with 0-4, then 2-8 with 0-6), widened when the worst success "
+                   "over the --validate scenes a level admits reaches --pass-rate; "
+                   "not with --scenario")  # fmt: skip
+    t.add_argument(
+        "--pass-rate",
+        type=float,
+        default=None,
+        metavar="P",
+        help="with --curriculum: the success that widens a level; default 0.8",
+    )
     network_flags(t, None)
     add_imitate(sub)
     return p
@@ -203,6 +215,15 @@ def network(args: argparse.Namespace) -> dict[str, Any]:
     return {"features": dataclasses.replace(base, **slots), **fields}
 
 
+def curriculum_of(args: argparse.Namespace) -> Any:
+    """The ``Curriculum`` of ``--curriculum`` / ``--pass-rate`` (``None`` without)."""
+    from baselines.ppo.curriculum import Curriculum
+
+    if not args.curriculum:
+        return None
+    return Curriculum() if args.pass_rate is None else Curriculum(pass_rate=args.pass_rate)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; 2 on bad arguments."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -221,9 +242,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         check_directory(out)
     except ValueError as err:
         parser.error(str(err))
+    if args.curriculum and "--scenario" in argv:
+        parser.error("--curriculum trains on its own levels: leave out --scenario")
+    if args.pass_rate is not None and not args.curriculum:
+        parser.error("--pass-rate is the curriculum's: give it with --curriculum")
     try:
         shape = network(args)
         config = TrainConfig(
+            curriculum=curriculum_of(args),
             scenarios=tuple(args.scenario), eval_scenario=args.eval_scenario,
             validate=tuple(args.validate),
             timesteps=args.timesteps, seed=args.seed, copies=args.copies,

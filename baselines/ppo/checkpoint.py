@@ -36,9 +36,10 @@ from riskenv.results.files import atomic_write, to_json
 FORMAT = "riskenv-ppo/1"
 MODEL, META, NORMALIZER, CURVE = "model.zip", "checkpoint.json", "vecnormalize.pkl", "curve.csv"
 CURVE_FIELDS = ("timesteps", "wall_time_s", "success_rate", "collision_rate", "mean_time_s",
-                "stage")  # fmt: skip
+                "stage", "level")  # fmt: skip
 """Columns of curve.csv; timesteps and wall_time_s count from the first stage's start
-(stage 0 trained from scratch, stage k fine-tuned from stage k − 1 with ``init``)."""
+(stage 0 trained from scratch, stage k fine-tuned from stage k − 1 with ``init``);
+level is the curriculum's level trained on before the point (0 without one)."""
 
 
 def shipped() -> Path:
@@ -101,7 +102,8 @@ def read_curve(path: Path, up_to: float = math.inf) -> list[dict[str, float]]:
         rows = list(csv.DictReader(f))
     points = [{k: float(row.get(k) or 0) for k in CURVE_FIELDS} for row in rows]
     for p in points:
-        p["timesteps"], p["stage"] = int(p["timesteps"]), int(p["stage"])
+        for key in ("timesteps", "stage", "level"):
+            p[key] = int(p[key])
     return [p for p in points if p["timesteps"] <= up_to]
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from baselines.ppo.curriculum import Curriculum
 from baselines.ppo.extractor import EXTRACTORS, NeighbourExtractor
 from baselines.ppo.features import FeatureConfig
 from baselines.ppo.shaping import Shaping
@@ -52,6 +53,10 @@ class TrainConfig:
         run instead of random weights, to fine-tune it; ``None``: from scratch. Its
         features, ``net_arch`` and ``normalize`` must match; the new checkpoint stores
         how the old one was trained.
+    curriculum: train on its levels, narrowest first, widened as validation passes
+        (:mod:`baselines.ppo.curriculum`) instead of on ``scenarios`` (which must then
+        be left at its default); ``copies`` then counts copies of each scene of the
+        widest level. ``None``: ``scenarios`` throughout.
     """
 
     scenarios: tuple[str, ...] = ("paper-3r2o",)
@@ -83,6 +88,7 @@ class TrainConfig:
     init: str | None = None
     extractor: str = "flat"
     width: int = 64
+    curriculum: Curriculum | None = None
 
     def __post_init__(self) -> None:
         names = (self.scenarios,) if isinstance(self.scenarios, str) else tuple(self.scenarios)
@@ -125,6 +131,13 @@ class TrainConfig:
             f = self.features
             NeighbourExtractor(f.space(), f.nearest_obstacles, f.nearest_robots,
                                self.extractor, self.width)  # fmt: skip
+
+        if self.curriculum is not None:
+            if not isinstance(self.curriculum, Curriculum):
+                raise ValueError(f"curriculum must be a Curriculum, got {self.curriculum!r}")
+            if self.single_agent:
+                raise ValueError("curriculum trains every robot at once: not with single_agent")
+            self.curriculum.check(self.validation_scenes)
 
     @property
     def evaluated_on(self) -> str:

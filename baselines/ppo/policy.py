@@ -10,6 +10,11 @@ stable-baselines3's ``predict`` does (and again after the rotation to world axes
 With ``shield=True`` every command then passes the hard check of the ``mpc`` policy
 (:class:`controllers.shield.Shield`): unchanged if it passes, scaled down or stopped
 if it would bring two robots into contact or a robot past a wall.
+
+Building a ``PPOPolicy`` sets torch to one intra-op thread for the process
+(``torch.set_num_threads(1)``, as training does): the network is a few small layers
+and the harness parallelises over worker processes, and on a busy 2-core machine
+torch's thread pool made each forward pass some 30 times slower.
 """
 
 from __future__ import annotations
@@ -53,6 +58,7 @@ class PPOPolicy:
         if not isinstance(shield, bool):
             raise ValueError(f"shield must be True or False, got {shield!r}")
         self._shield = CommandShield() if shield else None
+        torch.set_num_threads(1)  # the module doc says why
         path = checkpoints.shipped() if checkpoint is None else checkpoint
         self.checkpoint = checkpoints.load_shared(path)
         self.deterministic = deterministic

@@ -29,6 +29,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from baselines.ppo import checkpoint as checkpoints
 from baselines.ppo.config import TrainConfig
+from baselines.ppo.curriculum import fill_slots, passed
 from baselines.ppo.extractor import extractor_of, policy_kwargs
 from baselines.ppo.vec_env import RobotSlotsVecEnv, SlotMonitor
 from riskenv import RewardWeights
@@ -57,9 +58,19 @@ def make_vec_env(config: TrainConfig) -> VecEnv:
         from baselines.ppo.single import make_single_agent_vec_env
 
         return make_single_agent_vec_env(config)
-    copies = [scenarios.get(n) for n in config.scenarios for _ in range(config.copies)]
+    if config.curriculum is not None:
+        names = level_scenes(config, 0)
+    else:
+        names = [n for n in config.scenarios for _ in range(config.copies)]
+    copies = [scenarios.get(n) for n in names]
     weights = RewardWeights(collision=config.collision_weight)
     return SlotMonitor(RobotSlotsVecEnv(copies, config.features, weights, config.shaping))
+
+
+def level_scenes(config: TrainConfig, level: int) -> list[str]:
+    """The copies of the curriculum's ``level``: its scenes filling the run's slots."""
+    plan = config.curriculum
+    return fill_slots(plan.levels[level].scenes(), plan.slots(config.copies))
 
 
 def validation_summary(records: Sequence[EpisodeRecord]) -> dict[str, float]:
@@ -154,9 +165,39 @@ class EvalAndCheckpoint(BaseCallback):
         self.scenes = {name: scenarios.get(name) for name in config.validation_scenes}
         self.seeds = range(EVAL_SEED, EVAL_SEED + config.eval_episodes)
         self.best = -1.0
+        self.level = 0  # the curriculum's level being trained on
         self.next_eval = config.eval_every
         self.started = time.perf_counter()
         self.curve: list[dict[str, float]] = earlier
+
+    def _on_training_start(self) -> None:
+        if self.config.curriculum is not None and self.init is not None:
+            self.evaluate()  # a fine-tuned start may pass levels at once
+            if self.widened:  # before any rollout: start on the widened level
+                self.model._last_obs = self.training_env.reset()
+                self.widened = False
+
+    def _on_rollout_end(self) -> None:
+        if self.widened:
+            self.model._last_obs = self.training_env.reset()
+            self.model._last_episode_starts = np.ones(self.training_env.num_envs, dtype=bool)
+            self.widened = False
+
+    def widen(self, per_scene: dict[str, dict[str, float]]) -> None:
+        """Move to the first level not yet passed; the copies change at the rollout's end."""
+        plan = self.config.curriculum
+        level = self.level
+        while level + 1 < len(plan.levels) and passed(plan.levels[level], per_scene,
+                                                      plan.pass_rate):  # fmt: skip
+            level += 1
+        if level != self.level:
+            self.level = level
+            inner = self.training_env.unwrapped
+            inner.replace([scenarios.get(n) for n in level_scenes(self.config, level)])
+            inner.seed(int(np.random.SeedSequence([self.config.seed, level]).generate_state(1)[0]))
+            self.widened = True
+
+    widened = False
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self.next_eval:
@@ -188,7 +229,9 @@ class EvalAndCheckpoint(BaseCallback):
         result = worst_of(per_scene)
         point = {"timesteps": self.total_timesteps,
                  "wall_time_s": self.seconds_before + time.perf_counter() - self.started,
-                 **result, "stage": self.stage}  # fmt: skip
+                 **result, "stage": self.stage, "level": self.level}  # fmt: skip
+        if self.config.curriculum is not None:
+            self.widen(per_scene)  # the point keeps the level it was trained on
         if len(per_scene) > 1:
             point["scenes"] = per_scene
         self.curve.append(point)

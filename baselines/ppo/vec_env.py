@@ -98,8 +98,15 @@ class RobotSlotsVecEnv(VecEnv):
             raise ValueError(f"every scenario must share one v_max (one action box), got {v_max}")
         self.config = config if config is not None else FeatureConfig()
         self.shaping = shaping
+        self._reward_weights, self._arenas_per_space = reward_weights, arenas_per_space
+        self._build(scenarios)
+        super().__init__(len(self.slots), self.config.space(), self.batch.single_action_space)
+        self._actions: np.ndarray | None = None
+
+    def _build(self, scenarios: list[Scenario]) -> None:
+        """The batch of copies, their encoder and the slot map."""
         self.batch = VectorRiskNavEnv(
-            scenarios, reward_weights=reward_weights, arenas_per_space=arenas_per_space
+            scenarios, reward_weights=self._reward_weights, arenas_per_space=self._arenas_per_space
         )
         self.encoder = BatchFeatureEncoder(scenarios, self.config)
         self.envs = [CopyView(self.batch, c) for c in range(len(scenarios))]
@@ -107,10 +114,24 @@ class RobotSlotsVecEnv(VecEnv):
         self._copy = np.array([c for c, _ in self.slots])
         self._robot = np.array([i for _, i in self.slots])
         self._first = [k for k, (_, i) in enumerate(self.slots) if i == 0]
-        super().__init__(len(self.slots), self.config.space(), self.batch.single_action_space)
         self._copy_seeds: list[int | None] = [None] * len(scenarios)
-        self._actions: np.ndarray | None = None
         self._collided = np.zeros(len(self.slots), dtype=bool)
+
+    def replace(self, scenarios: Sequence[Scenario]) -> None:
+        """Swap the copies for ``scenarios`` with as many robots in all (a curriculum's
+        next level: SB3's buffers keep their width); :meth:`seed` and :meth:`reset` next."""
+        scenarios = list(scenarios)
+        if not scenarios or not all(isinstance(s, Scenario) for s in scenarios):
+            raise ValueError(f"scenarios must be a non-empty list of Scenario, got {scenarios!r}")
+        robots = sum(s.n_robots for s in scenarios)
+        if robots != self.num_envs:
+            raise ValueError(
+                f"the new scenarios have {robots} robots, the env {self.num_envs} slots"
+            )
+        if {s.v_max for s in scenarios} != {self.batch.scenarios[0].v_max}:
+            raise ValueError("the new scenarios must share the env's v_max (one action box)")
+        self.batch.close()
+        self._build(scenarios)
 
     @property
     def n_copies(self) -> int:

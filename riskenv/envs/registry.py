@@ -14,6 +14,7 @@ controller module by hand.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import importlib.util
@@ -29,8 +30,16 @@ GROUP = "riskenv.policies"
 
 
 def known() -> dict[str, str]:
-    """Installed policy names and the ``module:attr`` each points to, sorted by name."""
-    return {ep.name: ep.value for ep in sorted(entry_points(group=GROUP), key=lambda e: e.name)}
+    """Installed policy names and the ``module:attr`` each points to, sorted by name
+    (read once per ``sys.path``: scanning the installed packages takes tens of ms,
+    and the harness looks names up for every episode)."""
+    return dict(_installed(tuple(sys.path)))
+
+
+@functools.lru_cache(maxsize=8)
+def _installed(path: tuple[str, ...]) -> dict[str, str]:
+    found = sorted(entry_points(group=GROUP), key=lambda e: e.name)
+    return {ep.name: ep.value for ep in found}
 
 
 def load(spec: str) -> Callable[..., Any]:
