@@ -1,13 +1,10 @@
 """tools/compare.py: success with Wilson intervals and contacts by kind, from episodes.csv."""
 
 import csv
-import sys
-from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from tools import compare  # noqa: E402
+from tools import compare
 
 FIELDS = ("policy", "scenario", "seed", "success", "time_to_finish_s", "collisions_robot",
           "collisions_obstacle", "collisions_wall", "error")  # fmt: skip

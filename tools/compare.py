@@ -62,8 +62,11 @@ def summarise(episodes: list[dict[str, str]]) -> dict[str, object]:
 
 def table(directories: Sequence[Path]) -> str:
     """The markdown table of every (policy, scene) in ``directories``."""
-    lines = ["| policy | scene | success (Wilson 95%) | robot / obstacle / wall contacts "
-             "| time to finish (s) | episodes |", "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    lines = [
+        "| policy | scene | success (Wilson 95%) | robot / obstacle / wall contacts "
+        "| time to finish (s) | episodes |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
     for directory in directories:
         groups: dict[tuple[str, str], list[dict[str, str]]] = {}
         for e in rows_of(directory):
