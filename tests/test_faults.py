@@ -25,6 +25,7 @@ from faults_common import (
 )
 
 import riskenv
+import riskenv.report
 from riskenv.evaluate import Evaluation, main, run
 from riskenv.scenarios.placement import sample_layout
 from riskenv.sweep import PolicyEntry, Sweep

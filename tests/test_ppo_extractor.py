@@ -133,10 +133,11 @@ def test_a_ppo_model_with_the_extractor_runs_on_any_team_size(pooling):
 # --------------------------------------------------------------------- feature version
 
 
-def test_the_shipped_checkpoint_loads_as_feature_version_1():
-    meta = json.loads((checkpoints.shipped() / checkpoints.META).read_text())
+def test_the_specialist_checkpoint_loads_as_feature_version_1():
+    specialist = checkpoints.shipped().parent / "specialist"
+    meta = json.loads((specialist / checkpoints.META).read_text())
     assert "version" not in meta["features"]  # written before versions existed
-    loaded = checkpoints.load(checkpoints.shipped())
+    loaded = checkpoints.load(specialist)
     assert loaded.features.version == 1
     assert extractor_of(loaded.model.policy) == "flat"
 

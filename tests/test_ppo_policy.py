@@ -18,6 +18,7 @@ from riskenv import evaluate
 from riskenv.envs import registry
 
 SHIPPED = checkpoints.shipped()
+SPECIALIST = SHIPPED.parent / "specialist"  # the paper-3r2o network shipped before
 
 
 @pytest.fixture(scope="module")
@@ -47,18 +48,20 @@ def test_the_package_ships_a_checkpoint_with_how_it_was_trained():
 
 
 def test_every_stage_of_the_shipped_checkpoint_names_its_training_command():
+    # PPO stages fine-tuned (--init) from the stage before, down to the mpc cloning
     training = json.loads((SHIPPED / checkpoints.META).read_text())["training"]
     stages = []
-    while training is not None:  # fine-tuned (--init) from the stage before, down to 0
-        stages.append(training.get("stage", 0))
-        assert training["command"].startswith("python -m baselines.ppo train")
+    while training.get("init") is not None:
+        stages.append(training["stage"])
+        assert training["command"].startswith("python -m baselines.ppo train --init ")
         assert "--seed" in training["command"] and training["timesteps"] > 0
-        if training.get("init") is not None:
-            assert f"--init {training['config']['init']}" in training["command"]
-        training = training.get("init")
-    assert stages == list(range(len(stages) - 1, -1, -1))
+        assert f"--init {training['config']['init']}" in training["command"]
+        training = training["init"]
+    assert training["stage"] == 0 and training["timesteps"] == 0  # no PPO steps in it
+    assert training["command"].startswith("python -m baselines.ppo imitate ")
+    assert stages == list(range(len(stages), 0, -1))
     curve = checkpoints.read_curve(SHIPPED / checkpoints.CURVE)
-    assert {p["stage"] for p in curve} == set(stages)  # the curve covers every stage
+    assert {p["stage"] for p in curve} == set(stages)  # the curve covers every PPO stage
 
 
 def _restricted(full: dict, keys: dict) -> dict:
@@ -66,8 +69,8 @@ def _restricted(full: dict, keys: dict) -> dict:
     return {k: _restricted(full[k], v) if isinstance(v, dict) else full[k] for k, v in keys.items()}
 
 
-def test_the_training_defaults_are_the_shipped_first_stage_but_for_its_seed():
-    training = json.loads((SHIPPED / checkpoints.META).read_text())["training"]
+def test_the_training_defaults_are_the_specialist_first_stage_but_for_its_seed():
+    training = json.loads((SPECIALIST / checkpoints.META).read_text())["training"]
     while training.get("init") is not None:
         training = training["init"]
     first = training["config"]
@@ -222,21 +225,20 @@ def test_without_the_learn_extra_ppo_names_the_install_command():
     assert "the 'learn' extra" in done.stderr and "pip install torch==2.13.0" in done.stderr
 
 
-def test_the_generalist_checkpoint_loads_and_stores_how_it_was_made():
-    # one network for any team size: deepsets over 7 robot and 6 obstacle slots
-    from pathlib import Path
-
+@pytest.mark.parametrize("name", ["checkpoint", "generalist", "specialist"])
+def test_every_shipped_checkpoint_acts_on_any_team_size(name):
+    # checkpoint (the default) fine-tunes generalist, which fine-tunes the mpc cloning;
+    # specialist is the flat paper-3r2o network shipped before them
     from riskenv.envs import registry
 
-    generalist = Path(checkpoints.__file__).parent / "generalist"
-    training = json.loads((generalist / checkpoints.META).read_text())["training"]
-    assert training["command"].startswith("python -m baselines.ppo train --init ")
-    assert training["init"]["command"].startswith("python -m baselines.ppo imitate ")
-    assert training["config"]["extractor"] == "deepsets"
+    directory = SHIPPED.parent / name
+    training = json.loads((directory / checkpoints.META).read_text())["training"]
+    extractor = training["config"].get("extractor", "flat")
+    assert extractor == ("flat" if name == "specialist" else "deepsets")
     for scene in ("paper-3r2o", "circle-8"):
         env = riskenv.parallel_env(scene, max_steps=3)
         obs, _ = env.reset(seed=5)
-        policy = registry.make("ppo", checkpoint=str(generalist))
+        policy = registry.make("ppo", checkpoint=str(directory))
         policy.reset(env, 5)
         actions = policy.act(obs)
         assert set(actions) == set(env.agents)
