@@ -20,6 +20,7 @@ from controllers import kalman as batch
 from controllers.belief_config import KALMANS, MODELS, BeliefConfig, KnownWorld, belief_config
 from controllers.measurement import MeasurementModel, ObserverHistory
 from controllers.motion import constant_velocity_model, reflected_step
+from controllers.negative import MissModel
 from riskenv import Scenario
 from riskenv.checks import is_integer, is_number
 from riskenv.scenarios.sensor import SensorConfig
@@ -62,6 +63,8 @@ class ObstacleBelief:
         contact_distance: with ``world``, a track whose mean is within this distance
             of a robot given to :meth:`update` gets ``manoeuvre_noise`` in that step's
             time update; ``None``: never.
+        misses: with ``world``, how a step without a measurement conditions a track
+            (:class:`controllers.negative.MissModel`); ``None``: prediction only.
     """
 
     def __init__(
@@ -79,6 +82,7 @@ class ObstacleBelief:
         kalman: str = "batched",
         sensor: SensorConfig | None = None,
         contact_distance: float | None = None,
+        misses: MissModel | None = None,
     ) -> None:
         if not (is_integer(n_obstacles) and n_obstacles >= 0):
             raise ValueError(f"n_obstacles must be an integer >= 0, got {n_obstacles!r}")
@@ -108,6 +112,8 @@ class ObstacleBelief:
         self.sensing = MeasurementModel(sensor or SensorConfig(), self.sigma_meas)
         self.latency = self.sensing.sensor.latency_steps
         self._observers = ObserverHistory(self.latency)
+        self._robot_history = ObserverHistory(self.latency)
+        self.misses = misses if world is not None else None
         self._v2 = self.initial_speed_std**2  # the velocity prior of a first measurement
         self._manoeuvre_q = math.hypot(self.velocity_noise, self.manoeuvre_noise)
         self.H = np.hstack([np.eye(2), np.zeros((2, 2))])
@@ -154,6 +160,9 @@ class ObstacleBelief:
             contact_distance=None
             if cv or config.contact_margin is None
             else scenario.robot_radius + scenario.obstacle_radius + config.contact_margin,
+            misses=None
+            if cv or not config.negative_information
+            else MissModel.from_scenario(scenario, config.miss_floor),
         )
 
     @property
@@ -173,6 +182,7 @@ class ObstacleBelief:
         self._x, self._P = np.full((m, 4), np.nan), np.full((m, 4, 4), np.nan)
         self._tracked = np.zeros(m, dtype=bool)
         self._observers.reset()
+        self._robot_history.reset()
         self._initialised = False
 
     def update(
@@ -192,12 +202,31 @@ class ObstacleBelief:
             raise ValueError("a range_bearing sensor's belief needs observer, the robot's position")
         origin = self._observers.push(observer)
         self._robots = None if robots is None else np.asarray(robots, dtype=float).reshape(-1, 2)
+        robots_then = self._robot_history.push(self._robots)
         self._initialised = True
         if self.kalman == "batched":
             self._batched_update(z, seen, origin)
         else:
             self._filterpy_update(z, seen, origin)
+        missed = self._tracked & ~seen
         self._tracked |= seen
+        if self.misses is not None and missed.any():
+            self._condition_on_misses(missed, seen, origin, robots_then)
+
+    def _condition_on_misses(
+        self, missed: np.ndarray, seen: np.ndarray, origin: np.ndarray | None,
+        robots: np.ndarray | None,
+    ) -> None:  # fmt: skip
+        """Condition the tracks ``missed`` (M,) on their miss, given what occluded the
+        sensor then: the other robots and the obstacles measured this step."""
+        x, P = (self._x, self._P) if self.kalman == "batched" else self._stacked()
+        x_post, P_post = self.misses.condition(x[missed], P[missed], origin, robots, x[seen, :2])
+        if self.kalman == "batched":
+            self._x[missed], self._P[missed] = x_post, P_post
+            return
+        for k, j in enumerate(np.flatnonzero(missed)):
+            kf = self._filters[j]
+            kf.x, kf.P = x_post[k].reshape(4, 1), P_post[k]
 
     def _q(self, x: np.ndarray) -> float | np.ndarray:
         """q_vel of each track's time update: ``manoeuvre_noise`` added for those

@@ -53,6 +53,13 @@ class BeliefConfig:
             ``None`` (default): off.
         kalman: one of ``KALMANS``: ``"batched"`` (default: the same numbers, about
             10× faster at 50 obstacles) or ``"filterpy"`` (one filter per obstacle).
+        negative_information: for ``"reflect"``, a track not measured in a step is
+            conditioned on the miss (:mod:`controllers.negative`): its Gaussian is
+            weighted by the likelihood of no detection, ``p_miss`` where the sensor
+            would have seen it and 1 elsewhere in the arena, and moment-matched.
+        miss_floor: the least likelihood of a miss the belief gives a point it deems
+            visible (in ``[0, 1]``): it judges occlusion from its own estimates of the
+            other obstacles, so a point it deems visible may not be.
     """
 
     model: str = "reflect"
@@ -63,6 +70,8 @@ class BeliefConfig:
     innovation_gate: float = 0.001
     kalman: str = "batched"
     contact_margin: float | None = None
+    negative_information: bool = True
+    miss_floor: float = 0.05
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -73,12 +82,20 @@ class BeliefConfig:
             value = getattr(self, f.name)
             if f.name in ("model", "kalman") or value is None:
                 continue
+            if f.name == "negative_information":
+                if not isinstance(value, bool):
+                    raise ValueError(
+                        f"BeliefConfig negative_information must be a bool, got {value!r}"
+                    )
+                continue
             if not _non_negative(value):
                 raise ValueError(f"BeliefConfig {f.name} must be a number >= 0, got {value!r}")
         if not self.innovation_gate < 1:
             raise ValueError(
                 f"BeliefConfig innovation_gate must lie in [0, 1), got {self.innovation_gate!r}"
             )
+        if not self.miss_floor <= 1:
+            raise ValueError(f"BeliefConfig miss_floor must lie in [0, 1], got {self.miss_floor!r}")
 
 
 def belief_config(value: object, owner: str) -> BeliefConfig:
