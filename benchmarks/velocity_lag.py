@@ -1,11 +1,16 @@
 """The belief's velocity lag: the along-track speed estimate E[v̂·v] / E[|v|²].
 
 Robots stand at their starts (zero commands) while robot 0's belief
-(:class:`controllers.belief.ObstacleBelief`, from the scenario and ``--option``'s
-belief fields) tracks the obstacles; v is an obstacle's true velocity over the last
-step, v̂ the belief's velocity now. Sums run over obstacles, seeds and the cycles of
-each window; "calm" counts cycles at least 20 after the obstacle's last manoeuvre
-(wall reflection, clamp or contact), "recent" the others, both after cycle 30.
+(:class:`controllers.belief.ObstacleBelief`, from the scenario and ``--belief``'s
+fields) tracks the obstacles; v is an obstacle's true velocity over the last step, v̂
+the belief's velocity now. Sums run over obstacles, seeds and the cycles of each
+window; "calm" counts cycles at least 20 after the obstacle's last manoeuvre (wall
+reflection, clamp or contact), "recent" the others, both from cycle 30.
+
+Beside the ratio: its bound for an exact belief, 1 − E[tr P_vv] / E[|v|²] (for the
+posterior mean v̂ = E[v | z], E[v̂·v] = E[|v̂|²] and E[|v|²] = E[|v̂|²] + E[tr P_vv]),
+and the reverse ratio E[v̂·v] / E[|v̂|²], 1 when the truth moves on average as fast as
+the belief says.
 
     python benchmarks/velocity_lag.py --scenario paper-5r4o --seeds 37000 37009 --steps 200
 """
@@ -26,13 +31,14 @@ MANOEUVRE = REFLECTION | SPEED_CLAMP | ROBOT_CONTACT | OBSTACLE_CONTACT
 
 
 def episode(scenario: str, seed: int, steps: int, belief: dict) -> dict[str, np.ndarray]:
-    """Per cycle and obstacle: v̂·v, |v|², the cycles since the last manoeuvre."""
+    """Per cycle and obstacle: v̂·v, |v|², |v̂|², tr P_vv, the cycles since the last
+    manoeuvre."""
     env = riskenv.parallel_env(scenario, max_steps=steps + 1)
     obs, _ = env.reset(seed=seed)
     sim, layout = env.unwrapped.simulation, env.unwrapped.observation_layout
     tracker = ObstacleBelief.from_scenario(env.unwrapped.scenario, belief_config(belief, "lag"))
     m = env.unwrapped.scenario.n_obstacles
-    dots, norms, since = (np.full((steps, m), np.nan) for _ in range(3))
+    dots, norms, own, spread, since = (np.full((steps, m), np.nan) for _ in range(5))
     last = np.full(m, -(10**9))
     zero = {a: np.zeros(2, dtype=np.float32) for a in env.possible_agents}
     for t in range(steps):
@@ -44,21 +50,27 @@ def episode(scenario: str, seed: int, steps: int, belief: dict) -> dict[str, np.
         last[(flags & MANOEUVRE) > 0] = t
         v, v_hat = sim.obstacle_velocities, tracker.velocity
         dots[t], norms[t], since[t] = np.sum(v * v_hat, axis=1), np.sum(v * v, axis=1), t - last
+        own[t] = np.sum(v_hat * v_hat, axis=1)
+        spread[t] = np.trace(tracker.state_covariance[:, 2:, 2:], axis1=1, axis2=2)
     env.close()
-    return {"dot": dots, "norm": norms, "since": since}
+    return {"dot": dots, "norm": norms, "own": own, "spread": spread, "since": since}
 
 
-def ratios(runs: list[dict[str, np.ndarray]]) -> dict[str, float]:
-    """The along-track ratio per window and for calm / recent cycles after cycle 30."""
-    dot = np.stack([r["dot"] for r in runs])
-    norm = np.stack([r["norm"] for r in runs])
-    since = np.stack([r["since"] for r in runs])
+def ratios(runs: list[dict[str, np.ndarray]]) -> dict[str, tuple[float, float, float]]:
+    """Per window and for calm / recent cycles from cycle 30: the along-track ratio,
+    its bound and the reverse ratio."""
+    get = {k: np.stack([r[k] for r in runs]) for k in runs[0]}
+    dot, since = get["dot"], get["since"]
     cycle = np.arange(dot.shape[1])[None, :, None] + np.zeros_like(dot)
     ok = np.isfinite(dot)
     masks = {k: (cycle >= a) & (cycle < b) for k, (a, b) in WINDOWS.items()}
     masks["calm"] = (cycle >= 30) & (since >= 20)
     masks["recent"] = (cycle >= 30) & (since < 20)
-    return {k: float(dot[ok & v].sum() / norm[ok & v].sum()) for k, v in masks.items()}
+    out = {}
+    for key, mask in masks.items():
+        s = {k: float(v[ok & mask].sum()) for k, v in get.items()}
+        out[key] = (s["dot"] / s["norm"], 1 - s["spread"] / s["norm"], s["dot"] / s["own"])
+    return out
 
 
 def main() -> None:
@@ -71,9 +83,10 @@ def main() -> None:
     belief = json.loads(args.belief)
     seeds = range(args.seeds[0], args.seeds[1] + 1)
     runs = [episode(args.scenario, s, args.steps, belief) for s in seeds]
-    print("| window | E[v̂·v]/E[|v|²] |\n|---|---|")
-    for key, value in ratios(runs).items():
-        print(f"| {key} | {value:.3f} |")
+    print("| cycles | E[v̂·v]/E[|v|²] | bound 1 − E[tr P_vv]/E[|v|²] | E[v̂·v]/E[|v̂|²] |")
+    print("|---|---|---|---|")
+    for key, (ratio, bound, reverse) in ratios(runs).items():
+        print(f"| {key} | {ratio:.3f} | {bound:.3f} | {reverse:.3f} |")
 
 
 if __name__ == "__main__":
