@@ -14,12 +14,13 @@ over α is the anisotropy of Σ, not a belief that is too wide.
 from __future__ import annotations
 
 import argparse
+import json
 
 import numpy as np
 from scipy.stats import chi2
 
 import riskenv
-from controllers.belief import ObstacleBelief
+from controllers.belief import ObstacleBelief, belief_config
 from riskenv.calibrate.coverage import normalised_radii, radius
 
 ALPHAS = (0.90, 0.95, 0.99)
@@ -41,12 +42,14 @@ def disc_probability(covs: np.ndarray, kappa: float, n: int = 64) -> np.ndarray:
     return 0.5 * top * np.sum(weights * inner, axis=-1)
 
 
-def samples(scenario: str, seed: int, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def samples(
+    scenario: str, seed: int, steps: int, belief: dict
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Disc and ellipse radii and covariances of every prediction after warm-up."""
     env = riskenv.parallel_env(scenario, max_steps=steps + HORIZON + 1)
     obs, _ = env.reset(seed=seed)
     layout = env.unwrapped.observation_layout
-    belief = ObstacleBelief.from_scenario(env.unwrapped.scenario)
+    belief = ObstacleBelief.from_scenario(env.unwrapped.scenario, belief_config(belief, "disc"))
     zero = {a: np.zeros(2, dtype=np.float32) for a in env.possible_agents}
     truth, made = [env.unwrapped.simulation.world.obstacle_positions()], []
     for t in range(steps + HORIZON):
@@ -73,14 +76,17 @@ def main() -> None:
     parser.add_argument("--scenario", default="paper-5r4o-rb")
     parser.add_argument("--seeds", type=int, nargs=2, default=(900, 909))
     parser.add_argument("--steps", type=int, default=150)
+    parser.add_argument("--belief", default="{}", help="belief fields as JSON")
     args = parser.parse_args()
-    runs = [samples(args.scenario, s, args.steps) for s in range(args.seeds[0], args.seeds[1] + 1)]
+    seeds = range(args.seeds[0], args.seeds[1] + 1)
+    runs = [samples(args.scenario, s, args.steps, json.loads(args.belief)) for s in seeds]
     disc, maha, cov = (np.concatenate([r[i] for r in runs]) for i in range(3))
     print("| α | disc | disc of an exact belief | ellipse |\n|---|---|---|---|")
     for alpha in ALPHAS:
         k = radius(alpha)
         exact = float(np.mean(disc_probability(cov, k)))
-        print(f"| {alpha:.2f} | {np.mean(disc <= k):.3f} | {exact:.3f} | {np.mean(maha <= k):.3f} |")
+        cells = (np.mean(disc <= k), exact, np.mean(maha <= k))
+        print(f"| {alpha:.2f} | " + " | ".join(f"{c:.3f}" for c in cells) + " |")
 
 
 if __name__ == "__main__":

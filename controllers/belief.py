@@ -161,8 +161,8 @@ class ObstacleBelief:
             if cv or config.contact_margin is None
             else scenario.robot_radius + scenario.obstacle_radius + config.contact_margin,
             misses=None
-            if cv or not config.negative_information
-            else MissModel.from_scenario(scenario, config.miss_floor),
+            if cv or config.negative_information == "off"
+            else MissModel.from_scenario(scenario, config.miss_floor, config.negative_information),
         )
 
     @property

@@ -15,6 +15,8 @@ from riskenv.checks import from_fields, is_number
 MODELS = ("reflect", "cv")
 """Belief models: ``"reflect"`` knows the walls and the speed cap (:mod:`controllers.motion`);
 ``"cv"`` is the paper's plain constant-velocity filter (§3.3)."""
+MISSES = ("always", "mean", "off")
+"""How a missed track is conditioned (:attr:`BeliefConfig.negative_information`)."""
 KALMANS = ("batched", "filterpy")
 """How the belief runs its M filters: ``"batched"``, one numpy/numba step over all of
 them (:mod:`controllers.kalman`); ``"filterpy"``, a ``KalmanFilter`` each (the
@@ -53,10 +55,13 @@ class BeliefConfig:
             ``None`` (default): off.
         kalman: one of ``KALMANS``: ``"batched"`` (default: the same numbers, about
             10× faster at 50 obstacles) or ``"filterpy"`` (one filter per obstacle).
-        negative_information: for ``"reflect"``, a track not measured in a step is
-            conditioned on the miss (:mod:`controllers.negative`): its Gaussian is
-            weighted by the likelihood of no detection, ``p_miss`` where the sensor
-            would have seen it and 1 elsewhere in the arena, and moment-matched.
+        negative_information: for ``"reflect"``, one of ``MISSES``: how a track not
+            measured in a step is conditioned on the miss (:mod:`controllers.negative`):
+            ``"always"`` (default): its Gaussian weighted by the likelihood of no
+            detection, ``p_miss`` where the sensor would have seen it, 1 elsewhere in
+            the arena, 0 outside, and moment-matched; ``"mean"``: the sensor's view
+            counts only when the track's mean lies in it (the arena always);
+            ``"off"``: prediction only.
         miss_floor: the least likelihood of a miss the belief gives a point it deems
             visible (in ``[0, 1]``): it judges occlusion from its own estimates of the
             other obstacles, so a point it deems visible may not be.
@@ -70,23 +75,22 @@ class BeliefConfig:
     innovation_gate: float = 0.001
     kalman: str = "batched"
     contact_margin: float | None = None
-    negative_information: bool = True
+    negative_information: str = "always"
     miss_floor: float = 0.05
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
             raise ValueError(f"BeliefConfig model must be one of {MODELS}, got {self.model!r}")
+        if self.negative_information not in MISSES:
+            raise ValueError(
+                f"BeliefConfig negative_information must be one of {MISSES}, got "
+                f"{self.negative_information!r}"
+            )
         if self.kalman not in KALMANS:
             raise ValueError(f"BeliefConfig kalman must be one of {KALMANS}, got {self.kalman!r}")
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("model", "kalman") or value is None:
-                continue
-            if f.name == "negative_information":
-                if not isinstance(value, bool):
-                    raise ValueError(
-                        f"BeliefConfig negative_information must be a bool, got {value!r}"
-                    )
+            if f.name in ("model", "kalman", "negative_information") or value is None:
                 continue
             if not _non_negative(value):
                 raise ValueError(f"BeliefConfig {f.name} must be a number >= 0, got {value!r}")

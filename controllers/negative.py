@@ -111,7 +111,9 @@ class MissModel:
     """What a belief knows to condition a track on a miss: the sensor's range and miss
     probability (``p_miss`` raised to ``floor``), the discs that occlude (robots of
     ``robot_radius``, obstacles of ``obstacle_radius``, ``occlusion`` on) and the box
-    the obstacle's centre stays in (``lower``, ``upper``)."""
+    the obstacle's centre stays in (``lower``, ``upper``). ``when``: ``"always"``, the
+    sensor's view conditions every missed track; ``"mean"``, only those whose mean it
+    would have seen (the others are kept to the arena only)."""
 
     p_miss: float
     max_range: float
@@ -120,16 +122,17 @@ class MissModel:
     obstacle_radius: float
     lower: tuple[float, float]
     upper: tuple[float, float]
+    when: str = "always"
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, floor: float) -> MissModel:
+    def from_scenario(cls, scenario: Scenario, floor: float, when: str = "always") -> MissModel:
         """The scenario's sensor, radii and walls; a miss where visible has likelihood
         max(p_miss, ``floor``)."""
         c, r = scenario.sensor, scenario.obstacle_radius
         w, h = scenario.workspace
         return cls(
             max(c.p_miss, floor), c.max_range, c.occlusion, scenario.robot_radius, r,
-            (r, r), (w - r, h - r),
+            (r, r), (w - r, h - r), when,
         )  # fmt: skip
 
     def condition(
@@ -152,6 +155,12 @@ class MissModel:
             points, observer, p_miss=self.p_miss, max_range=self.max_range, discs=discs,
             radii=radii, arena=box,
         )  # fmt: skip
+        if self.when == "mean" and observer is not None:  # the sensor's view only for these
+            in_view = visible(x[:, :2], observer, self.max_range, discs, radii)
+            arena_only = miss_likelihood(points, None, p_miss=self.p_miss,
+                                         max_range=self.max_range, discs=discs, radii=radii,
+                                         arena=box)  # fmt: skip
+            like = np.where(in_view[:, None], like, arena_only)
         return missed_update(x, P, like, nodes)
 
     def _occluders(

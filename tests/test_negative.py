@@ -81,8 +81,8 @@ LIDAR = SensorConfig(model="range_bearing", max_range=4.0)
 WORLD = KnownWorld((10.0, 10.0), 0.35, 0.6)
 
 
-def reflect(kalman="batched", misses=True):
-    model = MissModel(0.05, 4.0, False, 0.25, 0.35, (0.35, 0.35), (9.65, 9.65))
+def reflect(kalman="batched", misses=True, when="always"):
+    model = MissModel(0.05, 4.0, False, 0.25, 0.35, (0.35, 0.35), (9.65, 9.65), when)
     return ObstacleBelief(1, dt=0.2, sigma_meas=0.25, position_noise=0.0, velocity_noise=0.02,
                           initial_speed_std=0.3, world=WORLD, sensor=LIDAR, kalman=kalman,
                           misses=model if misses else None)  # fmt: skip
@@ -114,6 +114,17 @@ def test_a_miss_with_the_whole_belief_in_view_changes_nothing(kalman):
     assert np.array_equal(beliefs[True].state_covariance, beliefs[False].state_covariance)
 
 
+def test_a_miss_with_the_mean_out_of_view_counts_only_when_always():
+    # missed from 4.3 m: the mean is out of range, part of the belief within it
+    beliefs = {w: reflect(when=w) for w in ("always", "mean")}
+    plain = reflect(misses=False)
+    for b in (*beliefs.values(), plain):
+        b.update([[5.0, 5.0]], observer=[1.1, 5.0])
+        b.update([[0.0, 0.0]], np.array([False]), observer=[0.7, 5.0])
+    assert beliefs["always"].mean[0, 0] > 5.01
+    assert np.array_equal(beliefs["mean"].state, plain.state)  # far from the walls
+
+
 def test_the_batched_and_filterpy_beliefs_agree_on_misses():
     rng = np.random.default_rng(3)
     a, b, plain = reflect("batched"), reflect("filterpy"), reflect("batched", misses=False)
@@ -130,8 +141,11 @@ def test_the_batched_and_filterpy_beliefs_agree_on_misses():
 
 
 def test_the_belief_config_checks_its_miss_fields():
-    with pytest.raises(ValueError, match="negative_information must be a bool, got 1"):
-        BeliefConfig(negative_information=1)
+    with pytest.raises(
+        ValueError,
+        match=r"negative_information must be one of \('always', 'mean', 'off'\), got True",
+    ):
+        BeliefConfig(negative_information=True)
     with pytest.raises(ValueError, match=r"miss_floor must lie in \[0, 1\], got 1.5"):
         BeliefConfig(miss_floor=1.5)
     with pytest.raises(ValueError, match=r"miss_floor must be a number >= 0, got -0\.1"):
@@ -142,5 +156,7 @@ def test_from_scenario_gives_the_reflect_belief_misses_and_the_paper_filter_none
     sc = Scenario(sensor=SensorConfig(model="range_bearing", max_range=4.0))
     assert ObstacleBelief.from_scenario(sc).misses.max_range == 4.0
     assert ObstacleBelief.from_scenario(sc, BeliefConfig(model="cv")).misses is None
-    off = BeliefConfig(negative_information=False)
+    off = BeliefConfig(negative_information="off")
     assert ObstacleBelief.from_scenario(sc, off).misses is None
+    mean = BeliefConfig(negative_information="mean")
+    assert ObstacleBelief.from_scenario(sc, mean).misses.when == "mean"
