@@ -9,6 +9,9 @@ calibrated (ellipse ≈ α), the measured disc coverage matches the exact one: i
 over α is the anisotropy of Σ, not a belief that is too wide.
 
     python benchmarks/disc_excess.py --scenario paper-5r4o-rb --seeds 900 909 --steps 150
+    python benchmarks/disc_excess.py --scenario paper-5r4o \
+        --sensor '{"model": "range_bearing", "p_miss": 0.1}' \
+        --belief '{"negative_information": "off"}'
 """
 
 from __future__ import annotations
@@ -43,10 +46,11 @@ def disc_probability(covs: np.ndarray, kappa: float, n: int = 64) -> np.ndarray:
 
 
 def samples(
-    scenario: str, seed: int, steps: int, belief: dict
+    scenario: str, seed: int, steps: int, belief: dict, sensor: dict | None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Disc and ellipse radii and covariances of every prediction after warm-up."""
-    env = riskenv.parallel_env(scenario, max_steps=steps + HORIZON + 1)
+    fields = {} if sensor is None else {"sensor": sensor}
+    env = riskenv.parallel_env(scenario, max_steps=steps + HORIZON + 1, **fields)
     obs, _ = env.reset(seed=seed)
     layout = env.unwrapped.observation_layout
     belief = ObstacleBelief.from_scenario(env.unwrapped.scenario, belief_config(belief, "disc"))
@@ -77,9 +81,11 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs=2, default=(900, 909))
     parser.add_argument("--steps", type=int, default=150)
     parser.add_argument("--belief", default="{}", help="belief fields as JSON")
+    parser.add_argument("--sensor", default=None, help="the scenario's sensor fields as JSON")
     args = parser.parse_args()
     seeds = range(args.seeds[0], args.seeds[1] + 1)
-    runs = [samples(args.scenario, s, args.steps, json.loads(args.belief)) for s in seeds]
+    belief, sensor = json.loads(args.belief), args.sensor and json.loads(args.sensor)
+    runs = [samples(args.scenario, s, args.steps, belief, sensor) for s in seeds]
     disc, maha, cov = (np.concatenate([r[i] for r in runs]) for i in range(3))
     print("| α | disc | disc of an exact belief | ellipse |\n|---|---|---|---|")
     for alpha in ALPHAS:
