@@ -160,3 +160,39 @@ def test_from_scenario_gives_the_reflect_belief_misses_and_the_paper_filter_none
     assert ObstacleBelief.from_scenario(sc, off).misses is None
     mean = BeliefConfig(negative_information="mean")
     assert ObstacleBelief.from_scenario(sc, mean).misses.when == "mean"
+
+
+def test_a_missed_track_at_a_wall_is_kept_inside_the_arena():
+    # a wide belief centred on the wall line x = 0.35: half its mass is outside the
+    # arena, which a miss removes: the mean moves in, the spread across the wall narrows
+    model = MissModel(0.1, math.inf, False, 0.25, 0.35, (0.35, 0.35), (9.65, 9.65))
+    x = np.array([[0.35, 5.0, 0.0, 0.0]])
+    P = np.diag([0.25, 0.25, 0.01, 0.01])[None]
+    post, Pp = model.condition(x, P, None, None, np.empty((0, 2)))
+    assert 0.35 + 0.3 < post[0, 0] < 0.35 + 0.5  # half-normal mean 0.5·sqrt(2/π) = 0.40
+    assert Pp[0, 0, 0] < 0.5 * P[0, 0, 0]
+    assert post[0, 1] == pytest.approx(5.0, abs=1e-12) and Pp[0, 1, 1] == P[0, 1, 1]
+
+
+def test_an_mpc_episode_under_the_lidar_sensor_replays_exactly_and_the_misses_count():
+    import hashlib
+
+    import riskenv
+    from riskenv.envs import registry
+
+    def actions(negative):
+        env = riskenv.parallel_env("paper-5r4o-lidar")
+        policy = registry.make("mpc", alpha=0.95, belief={"negative_information": negative})
+        obs, _ = env.reset(seed=3)
+        policy.reset(env, 3)
+        h = hashlib.sha256()
+        for _ in range(30):
+            act = policy.act(obs)
+            for a in sorted(act):
+                h.update(np.asarray(act[a]).tobytes())
+            obs, *_ = env.step(act)
+        return h.hexdigest()
+
+    first = actions("always")
+    assert actions("always") == first
+    assert actions("off") != first
