@@ -95,7 +95,10 @@ def test_the_shield_removes_robot_and_wall_contacts_of_random_commands():
 
 def test_ppo_takes_shield_true_and_reports_its_interventions():
     scenario = scenarios.overridden(scenarios.get("circle-8"), {"max_steps": 60})
-    policy = registry.make("ppo", shield=True)
+    from baselines.ppo import checkpoint as checkpoints
+
+    specialist = str(checkpoints.shipped().parent / "specialist")
+    policy = registry.make("ppo", checkpoint=specialist, shield=True)
     metrics, _ = run(policy, scenario)
     stats = policy.statistics()
     assert metrics.collisions_robot == 0 and metrics.collisions_wall == 0
