@@ -32,10 +32,9 @@ def to_commands(
         )
     if len(actions) != len(agents) or any(a not in actions for a in agents):
         _check_keys(actions, agents, possible_agents)
-    commands = np.zeros((len(possible_agents), 2))
-    clipped = np.zeros(len(possible_agents), dtype=bool)
+    n = len(possible_agents)
     if not agents:
-        return commands, clipped
+        return np.zeros((n, 2)), np.zeros(n, dtype=bool)
     values = [actions[a] for a in agents]
     for agent, value in zip(agents, values, strict=True):
         _check_real(agent, value)
@@ -46,18 +45,18 @@ def to_commands(
     if stacked is None or stacked.shape != (len(agents), 2):
         for agent, value in zip(agents, values, strict=True):
             _check_one(agent, value)
-    if not np.all(np.isfinite(stacked)):
-        bad = int(np.argmin(np.all(np.isfinite(stacked), axis=1)))
+    finite = np.isfinite(stacked)
+    if not finite.all():
+        bad = int(np.argmin(finite.all(axis=1)))
         raise ValueError(f"action for {agents[bad]} must be finite, got {stacked[bad].tolist()}")
-    commands = np.zeros((len(possible_agents), 2))
-    index = (
-        [possible_agents.index(a) for a in agents]
-        if len(agents) != len(possible_agents)
-        else slice(None)
-    )
-    clipped_values = np.clip(stacked, -v_max, v_max)
-    commands[index] = clipped_values
-    clipped[index] = np.any(clipped_values != stacked, axis=1)
+    inside = np.minimum(np.maximum(stacked, -v_max), v_max)  # np.clip, without its wrapper
+    changed = inside != stacked
+    if len(agents) == n:  # every agent live: the commands are the clipped actions
+        return inside, changed[:, 0] | changed[:, 1]
+    commands, clipped = np.zeros((n, 2)), np.zeros(n, dtype=bool)
+    index = [possible_agents.index(a) for a in agents]
+    commands[index] = inside
+    clipped[index] = changed[:, 0] | changed[:, 1]
     return commands, clipped
 
 

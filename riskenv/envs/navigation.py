@@ -193,27 +193,35 @@ class RiskNavEnv(ParallelEnv):
     ) -> tuple[dict, dict, dict, dict, dict]:
         """Per-agent dicts for the agents live at the start of the step."""
         live = self.agents
-        index = {a: self._index[a] for a in live}
-        total = sum(terms.values())
-        contacts = np.zeros(len(self.possible_agents), dtype=int)
+        index = self._index
+        contacts = [0] * len(self.possible_agents)
         for e in result.events:
             contacts[e.robot] += 1
             if e.other_kind == "robot":
                 contacts[e.other] += 1
         obs = self._observations(live)
-        rewards = {a: float(total[i]) for a, i in index.items()}
-        terminations = {a: bool(result.arrived[i]) for a, i in index.items()}
-        truncations = {a: truncate and not result.arrived[i] for a, i in index.items()}
-        infos = {
-            a: {
-                "cost": 1.0 if result.touched[i] else 0.0,
-                "reward_terms": {k: float(v[i]) for k, v in terms.items()},
-                "distance_to_goal": float(result.distance[i]),
-                "collisions": int(contacts[i]),
-                "action_clipped": bool(clipped[i]),
+        # Plain floats from here (the same doubles as the arrays', summed in the same order).
+        names = list(terms)
+        columns = [terms[k].tolist() for k in names]
+        arrived, touched = result.arrived.tolist(), result.touched.tolist()
+        distance, clipped_list = result.distance.tolist(), clipped.tolist()
+        rewards, terminations, truncations, infos = {}, {}, {}, {}
+        for a in live:
+            i = index[a]
+            values = [column[i] for column in columns]
+            total = 0.0
+            for value in values:
+                total += value  # as sum(terms.values()): 0 + progress + goal + ...
+            rewards[a] = total
+            terminations[a] = arrived[i]
+            truncations[a] = truncate and not arrived[i]
+            infos[a] = {
+                "cost": 1.0 if touched[i] else 0.0,
+                "reward_terms": dict(zip(names, values, strict=True)),
+                "distance_to_goal": distance[i],
+                "collisions": contacts[i],
+                "action_clipped": clipped_list[i],
             }
-            for a, i in index.items()
-        }
         self.agents = [a for a in live if not (terminations[a] or truncations[a])]
         if self.render_mode == "human":
             self.render()
@@ -235,6 +243,8 @@ class RiskNavEnv(ParallelEnv):
         vectors = self.observation_layout.encode(
             sim.positions, sim.velocities, sim.goals, sim.measurements, sim.measured
         )
+        if len(agents) == len(vectors):  # every robot, in order: its row
+            return dict(zip(agents, vectors, strict=True))
         return {a: vectors[self._index[a]] for a in agents}
 
     # ---------------------------------------------------------------- evaluation API

@@ -83,11 +83,17 @@ class ObservationLayout:
         return 6 + 2 * self.n_obstacles + 4 * (self.n_robots - 1) + flags
 
     @cached_property
-    def _others(self) -> np.ndarray:
-        """(N, N-1): for robot i, the other robots in increasing index."""
-        n = self.n_robots
-        others = [[k for k in range(n) if k != i] for i in range(n)]
-        return np.array(others, dtype=int).reshape(n, n - 1)
+    def _gather(self) -> np.ndarray:
+        """(N, size) indices into the flattened rows of robots' own parts (position,
+        velocity, goal, measurements, flags) that make each robot's vector."""
+        n, m = self.n_robots, self.n_obstacles
+        head, width = 6 + 2 * m, 6 + 2 * m + (m if self.flags else 0)
+        rows = []
+        for i in range(n):
+            others = [k * width + c for k in range(n) if k != i for c in range(4)]
+            flags = list(range(i * width + head, (i + 1) * width))
+            rows.append(list(range(i * width, i * width + head)) + others + flags)
+        return np.array(rows, dtype=np.intp).reshape(n, self.size)
 
     @cached_property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -127,20 +133,16 @@ class ObservationLayout:
         ``measured``: (N, M) bool, needed with flags (ignored without).
         """
         n, m = self.n_robots, self.n_obstacles
-        others = np.concatenate([positions[self._others], velocities[self._others]], axis=2)
-        parts = [
-            positions,
-            velocities,
-            goals,
-            measurements.reshape(n, 2 * m),
-            others.reshape(n, -1),
-        ]
+        parts = [positions, velocities, goals, measurements.reshape(n, 2 * m)]
         if self.flags:
             if measured is None:
                 raise ValueError("this layout has measured flags: pass measured (N, M)")
             parts.append(np.asarray(measured, dtype=float).reshape(n, m))
-        vectors = np.concatenate(parts, axis=1).astype(np.float32)
-        return np.clip(vectors, *self.bounds, out=vectors)
+        own = np.concatenate(parts, axis=1, dtype=np.float32)  # robot i's own parts, row i
+        vectors = np.take(own, self._gather)
+        low, high = self.bounds
+        np.maximum(vectors, low, out=vectors)  # np.clip, without its wrapper
+        return np.minimum(vectors, high, out=vectors)
 
     def decode(self, obs: np.ndarray) -> Observation:
         """Split an observation (``(size,)`` or ``(..., size)``) into named arrays."""

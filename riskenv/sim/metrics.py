@@ -113,6 +113,7 @@ class EpisodeRecorder:
         self._manoeuvres = [np.zeros(len(obstacle_positions), dtype=np.uint8)]
         self._arrival = np.full(n, math.nan)
         self._min_rr = self._min_ro = math.inf
+        self._diagonal = (np.arange(n), np.arange(n))
         self._observe(robot_positions, obstacle_positions)
 
     def record(
@@ -128,18 +129,27 @@ class EpisodeRecorder:
         self._observe(robot_positions, obstacle_positions)
         m = len(obstacle_positions)
         flags = np.zeros(m, dtype=np.uint8) if manoeuvres is None else manoeuvres
-        self._manoeuvres.append(np.asarray(flags, dtype=np.uint8).reshape(m))
-        new = np.asarray(arrived, dtype=bool) & np.isnan(self._arrival)
-        self._arrival[new] = round(self.steps * self.dt, 9)  # 6.8, not 6.800000000000001
+        self._manoeuvres.append(np.array(flags, dtype=np.uint8).reshape(m))
+        arrived = np.asarray(arrived, dtype=bool)
+        if arrived.any():
+            new = arrived & np.isnan(self._arrival)
+            self._arrival[new] = round(self.steps * self.dt, 9)  # 6.8, not 6.800000000000001
         self.events.extend(events)
 
     def _observe(self, robots: np.ndarray, obstacles: np.ndarray) -> None:
-        self._robots.append(np.array(robots, dtype=float))
-        self._obstacles.append(np.array(obstacles, dtype=float))
-        if len(robots) > 1:
-            self._min_rr = min(self._min_rr, min_pair_distance(robots))
-        if len(robots) and len(obstacles):
-            self._min_ro = min(self._min_ro, min_cross_distance(robots, obstacles))
+        robots, obstacles = np.array(robots, dtype=float), np.array(obstacles, dtype=float)
+        self._robots.append(robots)
+        self._obstacles.append(obstacles)
+        n = len(robots)
+        if n > 1 or (n and len(obstacles)):
+            # min_pair_distance and min_cross_distance at once: each robot to every disc
+            offset = robots[:, None, :] - np.concatenate([robots, obstacles])[None, :, :]
+            sq = np.einsum("ijk,ijk->ij", offset, offset)
+            if n > 1:
+                sq[self._diagonal] = np.inf  # not a robot to itself
+                self._min_rr = min(self._min_rr, math.sqrt(sq[:, :n].min()))
+            if len(obstacles):
+                self._min_ro = min(self._min_ro, math.sqrt(sq[:, n:].min()))
 
     @property
     def steps(self) -> int:

@@ -41,7 +41,8 @@ class ObstacleMotion(NamedTuple):
     @property
     def manoeuvres(self) -> np.ndarray:
         """(m,) bit flags of :data:`REFLECTION` and :data:`SPEED_CLAMP`."""
-        return REFLECTION * self.reflected.any(axis=1) + SPEED_CLAMP * self.clamped
+        reflected = self.reflected
+        return REFLECTION * (reflected[:, 0] | reflected[:, 1]) + SPEED_CLAMP * self.clamped
 
 
 def obstacle_motion(
@@ -69,10 +70,11 @@ def obstacle_motion(
     v = velocities + noise_std * rng.standard_normal(velocities.shape)
     speed = np.hypot(v[:, 0], v[:, 1])
     too_fast = speed > max_speed
-    v[too_fast] *= (max_speed / speed[too_fast])[:, None]
+    if too_fast.any():
+        v[too_fast] *= (max_speed / speed[too_fast])[:, None]
     ahead = positions + 2.0 * v * dt
-    size = np.asarray(workspace, dtype=float)
-    leaving = ((ahead < radius) & (v < 0)) | ((ahead > size - radius) & (v > 0))
+    far = np.array((workspace[0] - radius, workspace[1] - radius))
+    leaving = ((ahead < radius) & (v < 0)) | ((ahead > far) & (v > 0))
     return ObstacleMotion(np.where(leaving, -v, v), too_fast, leaving)
 
 

@@ -81,6 +81,11 @@ class Sensor:
         self._queue: deque[tuple[np.ndarray, np.ndarray]] = deque()
         self.measurements = np.zeros((len(robots), *obstacles.shape))
         self.measured = np.zeros((len(robots), len(obstacles)), dtype=bool)
+        c = self.config
+        # A sensor that takes every measurement: one read-only all-True mask for every step.
+        self._perfect = c.p_miss == 0 and c.max_range == np.inf and not c.occlusion
+        self._all = np.ones((len(robots), len(obstacles)), dtype=bool)
+        self._all.flags.writeable = False
         self.observe(robots, obstacles)
 
     def capture(self, robots: np.ndarray, obstacles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -91,6 +96,8 @@ class Sensor:
             z = measure(obstacles, n, self.sigma_meas, rng)
         else:
             z = range_bearing_measure(robots, obstacles, c, rng.standard_normal((n, m, 2)))
+        if self._perfect:
+            return z, self._all
         taken = np.ones((n, m), dtype=bool)
         if c.p_miss > 0:
             taken &= rng.random((n, m)) >= c.p_miss
@@ -104,12 +111,15 @@ class Sensor:
     def observe(self, robots: np.ndarray, obstacles: np.ndarray) -> None:
         """Capture this step and deliver the capture of L steps ago (none before step L):
         ``measurements`` keeps the last delivered value, ``measured`` says which are new."""
-        self._queue.append(self.capture(robots, obstacles))
-        if len(self._queue) <= self.config.latency_steps:
-            self.measured = np.zeros_like(self.measured)
-            return
-        z, taken = self._queue.popleft()
-        if taken.all():
+        if not self.config.latency_steps:  # delivered at once, no queue
+            z, taken = self.capture(robots, obstacles)
+        else:
+            self._queue.append(self.capture(robots, obstacles))
+            if len(self._queue) <= self.config.latency_steps:
+                self.measured = np.zeros_like(self.measured)
+                return
+            z, taken = self._queue.popleft()
+        if taken is self._all or taken.all():
             self.measurements = z
         else:
             self.measurements = np.where(taken[..., None], z, self.measurements)

@@ -10,7 +10,7 @@ measurements, arrival and parking, and feeds the ground-truth
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,8 +23,7 @@ from riskenv.sim.sensing import Sensor
 from riskenv.sim.world import CollisionEvent, World
 
 
-@dataclass(frozen=True)
-class StepResult:
+class StepResult(NamedTuple):
     """What one Δt changed, per robot ``(N, …)``: arrivals, contacts and distances."""
 
     arrived: np.ndarray  # (N,) bool: reached the goal in this step (and is now parked)
@@ -67,9 +66,9 @@ class Simulation:
         self._obstacle_velocities = np.array(layout.obstacle_velocities, dtype=float)
         self.positions = self.world.robot_positions()
         self.velocities = np.zeros_like(self.positions)
-        self.distance = np.hypot(*(self.positions - self.goals).T)
+        self.distance = _distances(self.positions, self.goals)
         self.active = np.ones(sc.n_robots, dtype=bool)
-        truth = self.world.obstacle_positions()
+        self._truth = truth = self.world.obstacle_positions()  # read-only from here
         self.sensor.reset(self.positions, truth, self._sensing)
         self.recorder.reset(self.positions, truth, self.goals)
 
@@ -100,7 +99,7 @@ class Simulation:
         """
         sc, world = self.scenario, self.world
         motion = obstacle_motion(
-            self._obstacle_velocities, world.obstacle_positions(), self._motion,
+            self._obstacle_velocities, self._truth, self._motion,
             noise_std=sc.obstacle_velocity_noise, max_speed=sc.obstacle_max_speed,
             radius=sc.obstacle_radius, workspace=sc.workspace, dt=sc.dt,
         )  # fmt: skip
@@ -110,13 +109,15 @@ class Simulation:
         positions = world.robot_positions()
         self.velocities = (positions - self.positions) / sc.dt
         self.positions = positions
-        before, self.distance = self.distance, np.hypot(*(positions - self.goals).T)
+        before, self.distance = self.distance, _distances(positions, self.goals)
         arrived = self.active & (self.distance <= sc.goal_tolerance)
-        for i in np.flatnonzero(arrived):
-            world.park(int(i))
-        self.active &= ~arrived
-        self.velocities[~self.active] = 0.0  # a parked robot is a still disc from now on
-        truth = world.obstacle_positions()
+        if arrived.any():
+            for i in np.flatnonzero(arrived):
+                world.park(int(i))
+            self.active &= ~arrived
+        if not self.active.all():
+            self.velocities[~self.active] = 0.0  # a parked robot is a still disc from now on
+        self._truth = truth = world.obstacle_positions()
         self.sensor.observe(positions, truth)
         self.recorder.record(positions, truth, arrived, events, manoeuvres)
         return StepResult(arrived, world.touched(), before, self.distance.copy(), events)
@@ -136,3 +137,9 @@ class Simulation:
             time=self.world.time,
             overlays=overlays,
         )
+
+
+def _distances(positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """(N,) distance of each robot to its goal (m)."""
+    offset = positions - goals
+    return np.hypot(offset[:, 0], offset[:, 1])

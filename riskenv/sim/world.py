@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymunk
+import pymunk.batch as batch
 
 from riskenv.sim.obstacles import OBSTACLE_CONTACT, ROBOT_CONTACT
 
@@ -41,6 +42,9 @@ COLLISION_BIAS = 0.5**60
 """Fraction of an overlap left after 1 s of pymunk's correction (its default is
 0.9**60; ours removes overlaps about five times faster, so discs pressed together by
 their commands stay within a few centimetres of touching)."""
+
+_STATE = batch.BodyFields.POSITION | batch.BodyFields.VELOCITY  # records [x, y, vx, vy]
+_VELOCITY = batch.BodyFields.VELOCITY
 
 
 @dataclass(frozen=True)
@@ -121,6 +125,14 @@ class World:
         self._open_pairs: dict[tuple, int] = {}
         self._step_pairs: set[tuple] = set()
         self._recent_pairs: set[tuple] = set()
+        # Body state is read and written in bulk (pymunk.batch), in the space's own body
+        # order: per record, the disc slot it holds and the controls' records and slots.
+        # One reader and one writer, reused (pymunk.batch.Buffer never frees its arrays).
+        self._reader, self._writer = batch.Buffer(), batch.Buffer()
+        self._written: np.ndarray | None = None  # the writer's storage, kept alive
+        self._order: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._records = self._state = np.zeros((0, 4))
+        self._read_state()
 
     # ------------------------------------------------------------------ construction
 
@@ -229,6 +241,31 @@ class World:
 
     # ------------------------------------------------------------------------ state
 
+    def _body_order(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(disc records in slot order, control records, their disc slots), cached until
+        the space's bodies change (:meth:`park`)."""
+        if self._order is None:
+            self._reader.clear()
+            batch.get_space_bodies(self._space, batch.BodyFields.BODY_ID, self._reader)
+            ids = np.frombuffer(self._reader.int_buf(), dtype=np.uintp).tolist()
+            record = {body_id: r for r, body_id in enumerate(ids)}
+            discs = [record[b.id] for b in self._bodies]
+            controls = [(record[c.id], k) for k, c in enumerate(self._controls) if c.id in record]
+            self._order = (
+                np.array(discs, dtype=np.intp),
+                np.array([r for r, _ in controls], dtype=np.intp),
+                np.array([k for _, k in controls], dtype=np.intp),
+            )
+        return self._order
+
+    def _read_state(self) -> None:
+        """Read every body's position and velocity at once; keep the discs' (K, 4)."""
+        discs = self._body_order()[0]
+        self._reader.clear()
+        batch.get_space_bodies(self._space, _STATE, self._reader)
+        self._records = np.frombuffer(self._reader.float_buf()).reshape(-1, 4).copy()
+        self._state = self._records[discs]
+
     @property
     def time(self) -> float:
         """Simulated time in s."""
@@ -236,15 +273,11 @@ class World:
 
     def robot_positions(self) -> np.ndarray:
         """True robot centres, (n, 2) m."""
-        return np.array([b.position for b in self._bodies[: self.n_robots]], dtype=float).reshape(
-            -1, 2
-        )
+        return self._state[: self.n_robots, :2].copy()
 
     def obstacle_positions(self) -> np.ndarray:
         """True obstacle centres, (m, 2) m."""
-        return np.array([b.position for b in self._bodies[self.n_robots :]], dtype=float).reshape(
-            -1, 2
-        )
+        return self._state[self.n_robots :, :2].copy()
 
     def obstacle_contacts(self) -> np.ndarray:
         """(m,) bit flags of the contacts each obstacle began during the last step, with
@@ -268,6 +301,8 @@ class World:
         body.velocity = (0.0, 0.0)
         body.body_type = pymunk.Body.STATIC
         self.parked[robot] = True
+        self._order = None  # the space's body order changed
+        self._read_state()
 
     def step(
         self, robot_velocities: np.ndarray, obstacle_velocities: np.ndarray
@@ -278,14 +313,15 @@ class World:
         """
         if self._space is None:
             raise RuntimeError("this world was closed (env.close()); call reset() first")
-        commands = np.vstack([robot_velocities, obstacle_velocities])
-        coasting = np.array([b.velocity for b in self._bodies]).reshape(-1, 2)
+        commands = np.concatenate([robot_velocities, obstacle_velocities])
+        _, control_records, control_slots = self._body_order()
         n = self.substeps
-        targets = ((n * commands - coasting) / (n - 1)).tolist()
-        for slot, (control, u) in enumerate(zip(self._controls, targets, strict=True)):
-            if slot < self.n_robots and self.parked[slot]:
-                continue
-            control.velocity = u
+        targets = (n * commands - self._state[:, 2:]) / (n - 1)  # coasting: the velocities now
+        velocities = self._records[:, 2:].copy()  # every body's, in the space's order
+        velocities[control_records] = targets[control_slots]  # parked robots have no control
+        self._written = velocities.ravel()
+        self._writer.set_float_buf(self._written)
+        batch.set_space_bodies(self._space, _VELOCITY, self._writer)
         self._events = []
         self._obstacle_contacts[:] = 0
         self._step_pairs = set(self._open_pairs)
@@ -298,4 +334,5 @@ class World:
         self._touched |= (self._contacts[: self.n_robots] > 0) & ~self.parked
         self._recent_pairs = self._step_pairs | set(self._open_pairs)
         self.steps += 1
+        self._read_state()
         return list(self._events)
