@@ -131,7 +131,7 @@ class World:
         self._reader, self._writer = batch.Buffer(), batch.Buffer()
         self._written: np.ndarray | None = None  # the writer's storage, kept alive
         self._order: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._records = self._state = np.zeros((0, 4))
+        self._moving = np.ones(self.n_robots, dtype=bool)  # not parked
         self._read_state()
 
     # ------------------------------------------------------------------ construction
@@ -263,8 +263,9 @@ class World:
         discs = self._body_order()[0]
         self._reader.clear()
         batch.get_space_bodies(self._space, _STATE, self._reader)
-        self._records = np.frombuffer(self._reader.float_buf()).reshape(-1, 4).copy()
-        self._state = self._records[discs]
+        records = np.frombuffer(self._reader.float_buf()).reshape(-1, 4)
+        self._velocities = records[:, 2:].copy()  # the next step's writes start from them
+        self._state = records[discs]
 
     @property
     def time(self) -> float:
@@ -301,6 +302,7 @@ class World:
         body.velocity = (0.0, 0.0)
         body.body_type = pymunk.Body.STATIC
         self.parked[robot] = True
+        self._moving[robot] = False
         self._order = None  # the space's body order changed
         self._read_state()
 
@@ -317,7 +319,7 @@ class World:
         _, control_records, control_slots = self._body_order()
         n = self.substeps
         targets = (n * commands - self._state[:, 2:]) / (n - 1)  # coasting: the velocities now
-        velocities = self._records[:, 2:].copy()  # every body's, in the space's order
+        velocities = self._velocities  # every body's, in the space's order
         velocities[control_records] = targets[control_slots]  # parked robots have no control
         self._written = velocities.ravel()
         self._writer.set_float_buf(self._written)
@@ -325,13 +327,13 @@ class World:
         self._events = []
         self._obstacle_contacts[:] = 0
         self._step_pairs = set(self._open_pairs)
-        self._touched = self._contacts[: self.n_robots] > 0
-        self._touched &= ~self.parked
+        # Touched: in contact at the start, or (in _begin) a contact begun during the step;
+        # a contact open at the end is one of the two.
+        self._touched = (self._contacts[: self.n_robots] > 0) & self._moving
         h = self.dt / self.substeps
         for substep in range(self.substeps):
             self._substep = substep  # read by _begin to time-stamp contacts
             self._space.step(h)
-        self._touched |= (self._contacts[: self.n_robots] > 0) & ~self.parked
         self._recent_pairs = self._step_pairs | set(self._open_pairs)
         self.steps += 1
         self._read_state()
