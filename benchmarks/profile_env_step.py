@@ -7,8 +7,9 @@ Each part is timed with ``time.perf_counter`` by wrapping the function that does
 this env instance (the package is not changed): ``actions`` (checking the actions dict,
 :func:`riskenv.envs.actions.to_commands`), ``physics`` (the pymunk world: its step,
 reading positions, parking, contact flags), ``obstacle motion``
-(:func:`riskenv.sim.obstacles.obstacle_motion`), ``manoeuvre record`` (the obstacles'
-bit flags of the step), ``sensing`` (:meth:`riskenv.sim.sensing.Sensor.observe`),
+(:func:`riskenv.sim.obstacles.obstacle_motion`, or its float path), ``manoeuvre
+record`` (the obstacles' bit flags of the step), ``sensing``
+(:meth:`riskenv.sim.sensing.Sensor.observe`),
 ``observation`` (encoding the vectors), ``rewards``
 (:func:`riskenv.envs.rewards.reward_terms`), ``recorder`` (the ground-truth
 :meth:`~riskenv.sim.metrics.EpisodeRecorder.record`), ``infos`` (the per-agent dicts
@@ -79,9 +80,12 @@ def _instrument(env, spent: dict[str, float]) -> list[tuple[object, str, object]
         (navigation, "to_commands", "actions"),
         (navigation, "reward_terms", "rewards"),
         (simulation, "obstacle_motion", "obstacle motion"),
+        (simulation, "obstacle_motion_floats", "obstacle motion"),
     ]
     undo = []
     for module, name, part in patches:
+        if not hasattr(module, name):  # an older tree without this path
+            continue
         original = getattr(module, name)
         undo.append((module, name, original))
         setattr(module, name, _timed(original, part, spent))

@@ -78,6 +78,53 @@ def obstacle_motion(
     return ObstacleMotion(np.where(leaving, -v, v), too_fast, leaving)
 
 
+FLOAT_PATH_MAX = 8
+"""Up to this many obstacles the environment steps the model with
+:func:`obstacle_motion_floats` (numpy's cost per call dominates on tiny arrays); above,
+with :func:`obstacle_motion`, the reference. Tests hold the two equal bit for bit."""
+
+_SPEED_BAND = 1e-9
+"""Relative band around ``max_speed²`` in which the float path decides a clamp with
+numpy's own hypot (math.hypot can differ from it in the last bit)."""
+
+
+def obstacle_motion_floats(
+    velocities: np.ndarray,
+    positions: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    noise_std: float,
+    max_speed: float,
+    radius: float,
+    workspace: tuple[float, float],
+    dt: float,
+) -> ObstacleMotion:
+    """:func:`obstacle_motion` in plain floats, the same draws and the same doubles."""
+    noise = rng.standard_normal(velocities.shape).tolist()
+    low, high = max_speed * max_speed * (1 - _SPEED_BAND), max_speed * max_speed * (1 + _SPEED_BAND)
+    far_x, far_y = workspace[0] - radius, workspace[1] - radius
+    out, clamped, reflected = [], [], []
+    rows = zip(velocities.tolist(), noise, positions.tolist(), strict=True)
+    for (vx, vy), (zx, zy), (px, py) in rows:
+        vx, vy = vx + noise_std * zx, vy + noise_std * zy
+        square = vx * vx + vy * vy  # decides the clamp outside the band around max_speed²
+        fast = square > low and (square > high or float(np.hypot(vx, vy)) > max_speed)
+        if fast:
+            scale = max_speed / float(np.hypot(vx, vy))
+            vx, vy = vx * scale, vy * scale
+        ax, ay = px + 2.0 * vx * dt, py + 2.0 * vy * dt
+        flip_x = (ax < radius and vx < 0) or (ax > far_x and vx > 0)
+        flip_y = (ay < radius and vy < 0) or (ay > far_y and vy > 0)
+        out.append((-vx if flip_x else vx, -vy if flip_y else vy))
+        clamped.append(fast)
+        reflected.append((flip_x, flip_y))
+    return ObstacleMotion(
+        np.array(out, dtype=float).reshape(-1, 2),
+        np.array(clamped, dtype=bool),
+        np.array(reflected, dtype=bool).reshape(-1, 2),
+    )
+
+
 def next_velocities(velocities: np.ndarray, positions: np.ndarray, rng: np.random.Generator,
                     **model: float) -> np.ndarray:  # fmt: skip
     """The velocities alone of :func:`obstacle_motion` (same keyword arguments)."""

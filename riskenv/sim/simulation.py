@@ -17,7 +17,7 @@ import numpy as np
 from riskenv.scenarios.placement import Layout
 from riskenv.scenarios.scenario import Scenario
 from riskenv.sim.metrics import EpisodeRecorder
-from riskenv.sim.obstacles import obstacle_motion
+from riskenv.sim.obstacles import FLOAT_PATH_MAX, obstacle_motion, obstacle_motion_floats
 from riskenv.sim.render import Frame
 from riskenv.sim.sensing import Sensor
 from riskenv.sim.world import CollisionEvent, World
@@ -98,7 +98,8 @@ class Simulation:
         Commands of robots that have arrived are ignored; a robot that arrives is parked.
         """
         sc, world = self.scenario, self.world
-        motion = obstacle_motion(
+        small = sc.n_obstacles <= FLOAT_PATH_MAX  # the same doubles, fewer numpy calls
+        motion = (obstacle_motion_floats if small else obstacle_motion)(
             self._obstacle_velocities, self._truth, self._motion,
             noise_std=sc.obstacle_velocity_noise, max_speed=sc.obstacle_max_speed,
             radius=sc.obstacle_radius, workspace=sc.workspace, dt=sc.dt,
