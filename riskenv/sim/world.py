@@ -241,7 +241,7 @@ class World:
 
     # ------------------------------------------------------------------------ state
 
-    def _body_order(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _body_order(self) -> tuple:
         """(disc records in slot order, control records, their disc slots), cached until
         the space's bodies change (:meth:`park`)."""
         if self._order is None:
@@ -251,6 +251,11 @@ class World:
             record = {body_id: r for r, body_id in enumerate(ids)}
             discs = [record[b.id] for b in self._bodies]
             controls = [(record[c.id], k) for k, c in enumerate(self._controls) if c.id in record]
+            k = len(discs)
+            if discs == list(range(0, 2 * k, 2)) and controls == [(2 * j + 1, j) for j in range(k)]:
+                # as built, each disc then its control: slices (views) index faster than arrays
+                self._order = (slice(0, 2 * k, 2), slice(1, 2 * k, 2), slice(None))
+                return self._order
             self._order = (
                 np.array(discs, dtype=np.intp),
                 np.array([r for r, _ in controls], dtype=np.intp),
@@ -265,7 +270,7 @@ class World:
         batch.get_space_bodies(self._space, _STATE, self._reader)
         records = np.frombuffer(self._reader.float_buf()).reshape(-1, 4)
         self._velocities = records[:, 2:].copy()  # the next step's writes start from them
-        self._state = records[discs]
+        self._state = records[discs].copy()  # the reader's storage is reused
 
     @property
     def time(self) -> float:
