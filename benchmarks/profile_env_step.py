@@ -11,9 +11,9 @@ reading positions, parking, contact flags), ``obstacle motion``
 record`` (the obstacles' bit flags of the step), ``sensing``
 (:meth:`riskenv.sim.sensing.Sensor.observe`),
 ``observation`` (encoding the vectors), ``rewards``
-(:func:`riskenv.envs.rewards.reward_terms`), ``recorder`` (the ground-truth
+(:func:`riskenv.envs.rewards.reward_terms`, or its float rows), ``recorder`` (the ground-truth
 :meth:`~riskenv.sim.metrics.EpisodeRecorder.record`), ``infos`` (the per-agent dicts
-of ``_transition``, its observations left out) and ``other`` (the rest of
+of ``_transition``, its observations and rewards left out) and ``other`` (the rest of
 ``env.step``: bookkeeping between the parts, plus the timers' own cost). Random
 actions are drawn before timing, and an episode that ends is reset outside the timer.
 The parts are those of the fastest of ``--repeats`` timed runs; ``steps/s`` is measured
@@ -68,17 +68,19 @@ def _instrument(env, spent: dict[str, float]) -> list[tuple[object, str, object]
     env._observations = _timed(env._observations, "observation", spent)
     transition = env._transition
 
-    def infos(*args):  # _transition, less the observations it encodes
-        before = spent["observation"]
+    def infos(*args):  # _transition, less the observations and rewards it computes
+        before = spent["observation"] + spent["rewards"]
         start = time.perf_counter()
         out = transition(*args)
-        spent["infos"] += time.perf_counter() - start - (spent["observation"] - before)
+        inner = spent["observation"] + spent["rewards"] - before
+        spent["infos"] += time.perf_counter() - start - inner
         return out
 
     env._transition = infos
     patches = [
         (navigation, "to_commands", "actions"),
         (navigation, "reward_terms", "rewards"),
+        (navigation, "reward_term_rows", "rewards"),
         (simulation, "obstacle_motion", "obstacle motion"),
         (simulation, "obstacle_motion_floats", "obstacle motion"),
     ]

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from riskenv.envs.observation import ObservationLayout
+from riskenv.envs.rewards import TERMS, RewardWeights, reward_term_rows, reward_terms
 from riskenv.sim.metrics import EpisodeRecorder, min_cross_distance, min_pair_distance
 from riskenv.sim.obstacles import FLOAT_PATH_MAX, obstacle_motion, obstacle_motion_floats
 
@@ -115,3 +116,28 @@ def test_encode_gathers_the_documented_vector(n, m, flags):
     expected = reference_encode(layout, *args)
     assert out.dtype == np.float32 and out.shape == (n, layout.size)
     assert out.tobytes() == expected.tobytes()
+
+
+@pytest.mark.parametrize(
+    "weights",
+    [RewardWeights(), RewardWeights(progress=2, goal=5, collision=-3, time=-1),
+     RewardWeights(progress=0.3, goal=0.0, collision=-0.7, time=0.0)],
+)  # fmt: skip
+def test_reward_rows_equal_the_reference_terms(weights):
+    rng = np.random.default_rng(5)
+    for n in (1, 3, 20):
+        before, after = rng.uniform(0, 10, n), rng.uniform(0, 10, n)
+        after[0] = before[0]  # no progress: 0.0 (and 0 + 0.0 in the sum)
+        arrived, collided = rng.random(n) < 0.3, rng.random(n) < 0.3
+        terms = reward_terms(before, after, arrived, collided, weights)
+        rows = reward_term_rows(before.tolist(), after.tolist(), arrived.tolist(),
+                                collided.tolist(), weights)  # fmt: skip
+        assert list(terms) == list(TERMS)
+        for i, row in enumerate(rows):
+            assert [float(terms[k][i]) for k in TERMS] == list(row)
+            assert all(type(v) is float for v in row)
+            reference = float(sum(terms.values())[i])
+            total = 0.0
+            for v in row:
+                total += v
+            assert repr(total) == repr(reference)  # the same double, the sign of 0 included

@@ -12,7 +12,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from riskenv.envs.actions import to_commands
 from riskenv.envs.observation import ObservationLayout
-from riskenv.envs.rewards import RewardWeights, reward_terms
+from riskenv.envs.rewards import TERMS, RewardWeights, reward_term_rows
 from riskenv.envs.state import encode_state, state_space
 from riskenv.scenarios import presets as scenarios
 from riskenv.scenarios.placement import Layout, check_layout, sample_layout
@@ -177,16 +177,11 @@ class RiskNavEnv(ParallelEnv):
         if not self.agents:
             return {}, {}, {}, {}, {}
         result = self.simulation.step(commands)
-        terms = reward_terms(
-            result.distance_before, result.distance, result.arrived, result.touched,
-            self.reward_weights,
-        )  # fmt: skip
         truncate = self.simulation.steps >= sc.max_steps
-        return self._transition(terms, result, clipped, truncate)
+        return self._transition(result, clipped, truncate)
 
     def _transition(
         self,
-        terms: dict[str, np.ndarray],
         result: StepResult,
         clipped: np.ndarray,
         truncate: bool,
@@ -200,24 +195,24 @@ class RiskNavEnv(ParallelEnv):
             if e.other_kind == "robot":
                 contacts[e.other] += 1
         obs = self._observations(live)
-        # Plain floats from here (the same doubles as the arrays', summed in the same order).
-        names = list(terms)
-        columns = [terms[k].tolist() for k in names]
         arrived, touched = result.arrived.tolist(), result.touched.tolist()
         distance, clipped_list = result.distance.tolist(), clipped.tolist()
+        terms = reward_term_rows(  # reward_terms per robot, in plain floats
+            result.distance_before.tolist(), distance, arrived, touched, self.reward_weights
+        )
         rewards, terminations, truncations, infos = {}, {}, {}, {}
         for a in live:
             i = index[a]
-            values = [column[i] for column in columns]
+            values = terms[i]
             total = 0.0
             for value in values:
-                total += value  # as sum(terms.values()): 0 + progress + goal + ...
+                total += value  # as sum(reward_terms(...).values()): 0 + progress + goal + ...
             rewards[a] = total
             terminations[a] = arrived[i]
             truncations[a] = truncate and not arrived[i]
             infos[a] = {
                 "cost": 1.0 if touched[i] else 0.0,
-                "reward_terms": dict(zip(names, values, strict=True)),
+                "reward_terms": dict(zip(TERMS, values, strict=True)),
                 "distance_to_goal": distance[i],
                 "collisions": contacts[i],
                 "action_clipped": clipped_list[i],

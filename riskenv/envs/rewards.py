@@ -48,3 +48,24 @@ def reward_terms(
         "collision": weights.collision * collided.astype(float),
         "time": np.full(distance_after.shape, weights.time),
     }
+
+
+TERMS = ("progress", "goal", "collision", "time")
+"""The names of the terms, in the order of :func:`reward_terms`' dict."""
+
+
+def reward_term_rows(
+    distance_before: list[float],
+    distance_after: list[float],
+    arrived: list[bool],
+    collided: list[bool],
+    weights: RewardWeights,
+) -> list[tuple[float, float, float, float]]:
+    """:func:`reward_terms` per robot in plain floats, one tuple of the :data:`TERMS` per
+    robot: the same doubles, without numpy's cost per call on tiny arrays."""
+    progress, goal, collision = weights.progress, weights.goal, weights.collision
+    time = float(weights.time)
+    return [
+        (progress * (b - a), goal * float(hit), collision * float(touch), time)
+        for b, a, hit, touch in zip(distance_before, distance_after, arrived, collided, strict=True)
+    ]
