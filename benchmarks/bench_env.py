@@ -1,7 +1,7 @@
 """Environment speed: env steps per second with random actions (physics + sensing, no policy).
 
-    taskset -c 1 python benchmarks/bench_env.py [--steps 5000] [--repeats 5]
-        [--sizes 3 5 10 20] [--out benchmarks/results/bench_env.json]
+    taskset -c 1 python benchmarks/bench_env.py [--steps 5000] [--peer-steps 1000]
+        [--repeats 5] [--sizes 3 5 10 20] [--out benchmarks/results/bench_env.json]
 
 **Table 1, scenarios.** Random actions are drawn before timing; an episode that ends is
 reset outside the timer. Each row is the best of ``--repeats`` runs (the machine is
@@ -13,7 +13,8 @@ landmarks, continuous actions, its default 25-step episodes) against riskenv's
 ``random-NrNo`` (N robots, N obstacles), the same protocol for both: actions sampled
 from the action space before timing, resets outside the timer. The two are measured
 side by side in one run, interleaved (MPE2, riskenv, MPE2, … for each repeat), each
-its best of ``--repeats``. The MPE2 column appears only where ``mpe2`` is installed
+its best of ``--repeats`` runs of ``--peer-steps`` steps (MPE2 at N = 20 runs about 150
+steps/s). The MPE2 column appears only where ``mpe2`` is installed
 (``pip install mpe2``, or the ``mpe2`` extra: for measuring only, the package never
 imports it). Target: riskenv >= 2x MPE2 at every N.
 """
@@ -142,13 +143,17 @@ def print_peer(rows: list[dict]) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000, help="env steps per run")
+    parser.add_argument("--peer-steps", type=int, default=1000, help="env steps per peer run")
     parser.add_argument("--repeats", type=int, default=5, help="runs per row; best kept")
     parser.add_argument("--sizes", type=int, nargs="+", default=list(PEER_SIZES),
                         help="team sizes N of the MPE2 table")  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_env.json"))
     args = parser.parse_args()
-    if args.steps < 1 or args.repeats < 1:
-        parser.error(f"--steps and --repeats must be >= 1, got {args.steps} and {args.repeats}")
+    if min(args.steps, args.peer_steps, args.repeats) < 1:
+        parser.error(
+            f"--steps, --peer-steps and --repeats must be >= 1, got {args.steps}, "
+            f"{args.peer_steps} and {args.repeats}"
+        )
     if any(n < 1 for n in args.sizes):
         parser.error(f"--sizes must be positive team sizes, got {args.sizes}")
     rows = []
@@ -161,7 +166,7 @@ def main() -> None:
             f"{name:<16}{row['robots']:>7}{row['obstacles']:>6}{row['steps_per_s']:>10.0f}"
             f"{row['us_per_step']:>9.1f}{row['world_share']:>7.0%}"
         )
-    peers = peer_rows(args.sizes, args.steps, args.repeats)
+    peers = peer_rows(args.sizes, args.peer_steps, args.repeats)
     print_peer(peers)
     load = os.getloadavg()
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")

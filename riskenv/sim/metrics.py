@@ -113,7 +113,6 @@ class EpisodeRecorder:
         self._manoeuvres = [np.zeros(len(obstacle_positions), dtype=np.uint8)]
         self._arrival = np.full(n, math.nan)
         self._min_rr = self._min_ro = math.inf
-        self._diagonal = (np.arange(n), np.arange(n))
         self._observe(robot_positions, obstacle_positions)
 
     def record(
@@ -143,10 +142,10 @@ class EpisodeRecorder:
         n = len(robots)
         if n > 1 or (n and len(obstacles)):
             # min_pair_distance and min_cross_distance at once: each robot to every disc
-            offset = robots[:, None, :] - np.concatenate([robots, obstacles])[None, :, :]
+            offset = robots[:, None, :] - np.concatenate([robots, obstacles])
             sq = np.einsum("ijk,ijk->ij", offset, offset)
             if n > 1:
-                sq[self._diagonal] = np.inf  # not a robot to itself
+                sq.ravel()[: n * sq.shape[1] : sq.shape[1] + 1] = np.inf  # not a robot to itself
                 self._min_rr = min(self._min_rr, math.sqrt(sq[:, :n].min()))
             if len(obstacles):
                 self._min_ro = min(self._min_ro, math.sqrt(sq[:, n:].min()))
