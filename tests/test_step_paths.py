@@ -6,9 +6,16 @@ import math
 import numpy as np
 import pytest
 
+from riskenv.envs.actions import FLOAT_AGENTS_MAX, to_commands
 from riskenv.envs.observation import ObservationLayout
 from riskenv.envs.rewards import TERMS, RewardWeights, reward_term_rows, reward_terms
-from riskenv.sim.metrics import EpisodeRecorder, min_cross_distance, min_pair_distance
+from riskenv.sim.metrics import (
+    FLOAT_PAIRS_MAX,
+    EpisodeRecorder,
+    min_cross_distance,
+    min_pair_distance,
+    min_squared_distances,
+)
 from riskenv.sim.obstacles import FLOAT_PATH_MAX, obstacle_motion, obstacle_motion_floats
 
 KW = {"radius": 0.35, "workspace": (10.0, 8.0), "dt": 0.2}
@@ -62,7 +69,9 @@ def test_float_motion_decides_the_cap_with_numpys_hypot_where_math_differs():
             assert_same_motion(ref, fast)
 
 
-@pytest.mark.parametrize(("n", "m"), [(1, 0), (1, 3), (2, 0), (3, 2), (8, 6), (20, 20)])
+@pytest.mark.parametrize(
+    ("n", "m"), [(1, 0), (1, 3), (2, 0), (3, 2), (5, 4), (6, 5), (8, 6), (20, 20)]
+)  # up to (5, 4) in plain floats, from (6, 5) by the numpy matrix
 def test_recorder_minimum_distances_equal_the_reference_functions(n, m):
     rng = np.random.default_rng(n * 100 + m)
     rec = EpisodeRecorder(dt=0.2)
@@ -141,3 +150,45 @@ def test_reward_rows_equal_the_reference_terms(weights):
             for v in row:
                 total += v
             assert repr(total) == repr(reference)  # the same double, the sign of 0 included
+
+
+def test_the_float_pair_search_equals_the_reference_minima():
+    rng = np.random.default_rng(11)
+    assert 5 * 4 // 2 + 5 * 4 <= FLOAT_PAIRS_MAX < 6 * 5 // 2 + 6 * 5
+    for _ in range(2000):
+        n, m = rng.integers(2, 7), rng.integers(1, 7)
+        robots = rng.uniform(0, 10, (n, 2)) * rng.choice([1e-3, 1.0, 1e3])
+        obstacles = rng.uniform(0, 10, (m, 2))
+        rr, ro = min_squared_distances(robots.tolist(), obstacles.tolist())
+        assert math.sqrt(rr) == min_pair_distance(robots)
+        assert math.sqrt(ro) == min_cross_distance(robots, obstacles)
+
+
+AGENTS = [f"robot_{i}" for i in range(4)]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64, np.float16, np.int64, np.uint8])
+@pytest.mark.parametrize("live", [AGENTS, AGENTS[1:3]])
+def test_float_actions_equal_the_array_path(dtype, live):
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        raw = rng.uniform(-2.5, 2.5, (len(live), 2))
+        arrays = {a: np.asarray(raw[i]).astype(dtype) for i, a in enumerate(live)}
+        lists = {a: v.tolist() for a, v in arrays.items()}  # lists take the array path
+        fast, slow = to_commands(arrays, live, AGENTS, 1.5), to_commands(lists, live, AGENTS, 1.5)
+        for f, s in zip(fast, slow, strict=True):
+            assert f.dtype == s.dtype and f.tobytes() == s.tobytes()
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_float_actions_refuse_what_the_array_path_refuses(bad):
+    arrays = {"robot_0": np.array([0.1, 0.2]), "robot_1": np.array([bad, 0.3])}
+    lists = {a: v.tolist() for a, v in arrays.items()}
+    agents = ["robot_0", "robot_1"]
+    assert len(agents) <= FLOAT_AGENTS_MAX
+    messages = []
+    for actions in (arrays, lists):
+        with pytest.raises(ValueError, match="action for robot_1 must be finite") as info:
+            to_commands(actions, agents, agents, 1.0)
+        messages.append(str(info.value))
+    assert messages[0] == messages[1]

@@ -11,6 +11,7 @@ without an action raise ``ValueError`` naming the agent.
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -36,6 +37,9 @@ def to_commands(
     if not agents:
         return np.zeros((n, 2)), np.zeros(n, dtype=bool)
     values = [actions[a] for a in agents]
+    pairs = _float_pairs(values) if len(agents) <= FLOAT_AGENTS_MAX else None
+    if pairs is not None:
+        return _float_commands(pairs, agents, possible_agents, float(v_max))
     for agent, value in zip(agents, values, strict=True):
         _check_real(agent, value)
     try:
@@ -62,6 +66,45 @@ def to_commands(
 
 REAL_KINDS = "iuf"
 """numpy dtype kinds of real numbers (signed, unsigned, float); not bool or complex."""
+
+FLOAT_AGENTS_MAX = 8
+"""Up to this many live agents, actions that are all (2,) real arrays (the usual case)
+are checked and clipped in plain floats (:func:`_float_commands`): numpy's cost per call
+dominates on tiny arrays. The same doubles and errors as the array path."""
+
+
+def _float_pairs(values: list[Any]) -> list[list[float]] | None:
+    """``[vx, vy]`` per value when every value is a (2,) real ndarray, else None."""
+    pairs = []
+    for value in values:
+        if type(value) is not np.ndarray or value.shape != (2,):
+            return None
+        if value.dtype.kind not in REAL_KINDS:
+            return None
+        pairs.append(value.tolist())
+    return pairs
+
+
+def _float_commands(
+    pairs: list[list[float]], agents: Sequence[str], possible_agents: Sequence[str], v_max: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`to_commands` for checked (vx, vy) pairs, in plain floats."""
+    rows, changed = [], []
+    for agent, (x, y) in zip(agents, pairs, strict=True):
+        x, y = float(x), float(y)
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ValueError(f"action for {agent} must be finite, got {[x, y]}")
+        cx, cy = min(max(x, -v_max), v_max), min(max(y, -v_max), v_max)
+        rows.append((cx, cy))
+        changed.append(cx != x or cy != y)
+    n = len(possible_agents)
+    if len(agents) == n:  # every agent live: the commands are the clipped actions
+        return np.array(rows, dtype=np.float64).reshape(n, 2), np.array(changed, dtype=bool)
+    commands, clipped = np.zeros((n, 2)), np.zeros(n, dtype=bool)
+    index = [possible_agents.index(a) for a in agents]
+    commands[index] = rows
+    clipped[index] = changed
+    return commands, clipped
 
 
 def _check_real(agent: str, value: Any) -> None:

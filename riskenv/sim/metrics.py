@@ -36,6 +36,33 @@ def min_cross_distance(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.einsum("ijk,ijk->ij", d, d).min()))
 
 
+FLOAT_PAIRS_MAX = 40
+"""Up to this many robot–robot and robot–obstacle pairs the recorder finds its minimum
+distances with :func:`min_squared_distances` in plain floats (numpy's cost per call
+dominates on tiny arrays); above, with one numpy distance matrix as
+:func:`min_pair_distance` and :func:`min_cross_distance` do. The same doubles."""
+
+
+def min_squared_distances(
+    robots: list[list[float]], obstacles: list[list[float]]
+) -> tuple[float, float]:
+    """Smallest squared robot–robot and robot–obstacle centre distance (inf where there
+    is no pair), from (x, y) lists; squares as ``min_pair_distance`` sums them."""
+    rr = ro = math.inf
+    for i, (x, y) in enumerate(robots):
+        for u, v in robots[i + 1 :]:
+            dx, dy = x - u, y - v
+            square = dx * dx + dy * dy
+            if square < rr:
+                rr = square
+        for u, v in obstacles:
+            dx, dy = x - u, y - v
+            square = dx * dx + dy * dy
+            if square < ro:
+                ro = square
+    return rr, ro
+
+
 def after_obstacle_hit(collisions: np.ndarray, window: float = 1.0) -> np.ndarray:
     """(k,) bool per row of ``trajectory()["collisions"]`` (time, robot, kind, other): a
     robot–robot or robot–wall contact that began within ``window`` s after an obstacle
@@ -139,8 +166,14 @@ class EpisodeRecorder:
         robots, obstacles = np.array(robots, dtype=float), np.array(obstacles, dtype=float)
         self._robots.append(robots)
         self._obstacles.append(obstacles)
-        n = len(robots)
-        if n > 1 or (n and len(obstacles)):
+        n, m = len(robots), len(obstacles)
+        if n * (n - 1) // 2 + n * m <= FLOAT_PAIRS_MAX:
+            rr, ro = min_squared_distances(robots.tolist(), obstacles.tolist())
+            if n > 1:
+                self._min_rr = min(self._min_rr, math.sqrt(rr))
+            if n and m:
+                self._min_ro = min(self._min_ro, math.sqrt(ro))
+        elif n > 1 or (n and m):
             # min_pair_distance and min_cross_distance at once: each robot to every disc
             offset = robots[:, None, :] - np.concatenate([robots, obstacles])
             sq = np.einsum("ijk,ijk->ij", offset, offset)
