@@ -139,10 +139,8 @@ class ObservationLayout:
                 raise ValueError("this layout has measured flags: pass measured (N, M)")
             parts.append(np.asarray(measured, dtype=float).reshape(n, m))
         own = np.concatenate(parts, axis=1, dtype=np.float32)  # robot i's own parts, row i
-        vectors = np.take(own, self._gather)
         low, high = self.bounds
-        np.maximum(vectors, low, out=vectors)  # np.clip, without its wrapper
-        return np.minimum(vectors, high, out=vectors)
+        return np.minimum(np.maximum(own.take(self._gather), low), high)  # np.clip, unwrapped
 
     def decode(self, obs: np.ndarray) -> Observation:
         """Split an observation (``(size,)`` or ``(..., size)``) into named arrays."""
