@@ -12,7 +12,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from riskenv.envs.actions import to_commands
 from riskenv.envs.observation import ObservationLayout
-from riskenv.envs.rewards import RewardWeights, reward_terms
+from riskenv.envs.rewards import TERMS, RewardWeights, reward_term_rows
 from riskenv.envs.state import encode_state, state_space
 from riskenv.scenarios import presets as scenarios
 from riskenv.scenarios.placement import Layout, check_layout, sample_layout
@@ -177,43 +177,46 @@ class RiskNavEnv(ParallelEnv):
         if not self.agents:
             return {}, {}, {}, {}, {}
         result = self.simulation.step(commands)
-        terms = reward_terms(
-            result.distance_before, result.distance, result.arrived, result.touched,
-            self.reward_weights,
-        )  # fmt: skip
         truncate = self.simulation.steps >= sc.max_steps
-        return self._transition(terms, result, clipped, truncate)
+        return self._transition(result, clipped, truncate)
 
     def _transition(
         self,
-        terms: dict[str, np.ndarray],
         result: StepResult,
         clipped: np.ndarray,
         truncate: bool,
     ) -> tuple[dict, dict, dict, dict, dict]:
         """Per-agent dicts for the agents live at the start of the step."""
         live = self.agents
-        index = {a: self._index[a] for a in live}
-        total = sum(terms.values())
-        contacts = np.zeros(len(self.possible_agents), dtype=int)
+        index = self._index
+        contacts = [0] * len(self.possible_agents)
         for e in result.events:
             contacts[e.robot] += 1
             if e.other_kind == "robot":
                 contacts[e.other] += 1
         obs = self._observations(live)
-        rewards = {a: float(total[i]) for a, i in index.items()}
-        terminations = {a: bool(result.arrived[i]) for a, i in index.items()}
-        truncations = {a: truncate and not result.arrived[i] for a, i in index.items()}
-        infos = {
-            a: {
-                "cost": 1.0 if result.touched[i] else 0.0,
-                "reward_terms": {k: float(v[i]) for k, v in terms.items()},
-                "distance_to_goal": float(result.distance[i]),
-                "collisions": int(contacts[i]),
-                "action_clipped": bool(clipped[i]),
+        arrived, touched = result.arrived.tolist(), result.touched.tolist()
+        distance, clipped_list = result.distance.tolist(), clipped.tolist()
+        terms = reward_term_rows(  # reward_terms per robot, in plain floats
+            result.distance_before.tolist(), distance, arrived, touched, self.reward_weights
+        )
+        rewards, terminations, truncations, infos = {}, {}, {}, {}
+        for a in live:
+            i = index[a]
+            values = terms[i]
+            total = 0.0
+            for value in values:
+                total += value  # as sum(reward_terms(...).values()): 0 + progress + goal + ...
+            rewards[a] = total
+            terminations[a] = arrived[i]
+            truncations[a] = truncate and not arrived[i]
+            infos[a] = {
+                "cost": 1.0 if touched[i] else 0.0,
+                "reward_terms": dict(zip(TERMS, values, strict=True)),
+                "distance_to_goal": distance[i],
+                "collisions": contacts[i],
+                "action_clipped": clipped_list[i],
             }
-            for a, i in index.items()
-        }
         self.agents = [a for a in live if not (terminations[a] or truncations[a])]
         if self.render_mode == "human":
             self.render()
@@ -235,6 +238,8 @@ class RiskNavEnv(ParallelEnv):
         vectors = self.observation_layout.encode(
             sim.positions, sim.velocities, sim.goals, sim.measurements, sim.measured
         )
+        if len(agents) == len(vectors):  # every robot, in order: its row
+            return dict(zip(agents, vectors, strict=True))
         return {a: vectors[self._index[a]] for a in agents}
 
     # ---------------------------------------------------------------- evaluation API
