@@ -166,6 +166,7 @@ class EvalAndCheckpoint(BaseCallback):
         self.seeds = range(EVAL_SEED, EVAL_SEED + config.eval_episodes)
         self.best = -1.0
         self.level = 0  # the curriculum's level being trained on
+        self.widened = False  # the level changed: the next rollout starts on new copies
         self.next_eval = config.eval_every
         self.started = time.perf_counter()
         self.curve: list[dict[str, float]] = earlier
@@ -196,8 +197,6 @@ class EvalAndCheckpoint(BaseCallback):
             inner.replace([scenarios.get(n) for n in level_scenes(self.config, level)])
             inner.seed(int(np.random.SeedSequence([self.config.seed, level]).generate_state(1)[0]))
             self.widened = True
-
-    widened = False
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self.next_eval:
