@@ -42,7 +42,8 @@ def test_bench_env_prints_a_table_and_writes_json(tmp_path):
     ]
     assert all(r["steps"] == 30 and r["steps_per_s"] > 0 for r in rows)
     bad = run("benchmarks/bench_env.py", "--steps", "0")
-    assert bad.returncode == 2 and "--steps and --repeats must be >= 1, got 0" in bad.stderr
+    message = "--steps, --peer-steps and --repeats must be >= 1, got 0, 1000 and 5"
+    assert bad.returncode == 2 and message in bad.stderr
 
 
 def test_run_mpc_reaches_every_goal_without_collisions():
