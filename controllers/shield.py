@@ -190,3 +190,12 @@ class ShieldedPolicy(Shield):
             else safety
         )
         super().__init__(registry.make(policy, **options), config)
+
+    @classmethod
+    def accepts_option(cls, option: str, options: Mapping[str, Any]) -> bool | None:
+        """``alpha`` only when the shielded policy takes it (so the harness gives a
+        shielded ``rvo`` one row, not one per α); ``None`` for anything else."""
+        inner = options.get("policy")
+        if option == "alpha" and isinstance(inner, str) and not inner.endswith("ShieldedPolicy"):
+            return registry.accepts(inner, "alpha")
+        return None

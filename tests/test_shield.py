@@ -130,3 +130,16 @@ def test_alpha_reaches_only_a_policy_that_takes_it():
     assert ShieldedPolicy("mpc", alpha=0.9).policy.config.alpha == 0.9
     ShieldedPolicy("rvo", alpha=0.9)  # ORCA takes no alpha: dropped, not an error
     assert SafetyConfig() == ShieldedPolicy("rvo").shield.config
+
+
+def test_a_shielded_policy_gets_alpha_rows_only_if_the_shielded_one_takes_alpha():
+    from riskenv import evaluate
+
+    spec = "controllers.shield:ShieldedPolicy"
+    short = {"max_steps": 5}
+    rvo = evaluate.run([spec], alphas=[0.9, 0.95], options={"policy": "rvo"}, overrides=short)
+    assert [row["alpha"] for row in rvo.rows] == [None]  # ORCA has no α: one row
+    mpc = evaluate.run([spec], alphas=[0.9, 0.95], options={"policy": "mpc"}, overrides=short)
+    assert [row["alpha"] for row in mpc.rows] == [0.9, 0.95]
+    assert not registry.accepts(spec, "alpha", {"policy": "rvo"})
+    assert registry.accepts(spec, "alpha")  # without its options: it forwards any keyword

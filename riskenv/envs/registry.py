@@ -20,7 +20,7 @@ import importlib
 import importlib.util
 import inspect
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from importlib.metadata import entry_points
 from pathlib import Path
 from types import ModuleType
@@ -81,9 +81,18 @@ def make(spec: str, **options: Any) -> Any:
     return policy
 
 
-def accepts(spec: str, option: str) -> bool:
-    """Whether the policy ``spec`` takes the keyword ``option`` (e.g. ``alpha``)."""
-    accepted = _options(load(spec))
+def accepts(spec: str, option: str, options: Mapping[str, Any] | None = None) -> bool:
+    """Whether the policy ``spec`` takes the keyword ``option`` (e.g. ``alpha``) when
+    built with ``options``. A factory that forwards ``**options`` to another policy can
+    answer for it with a classmethod ``accepts_option(option, options)`` returning a
+    bool (``None``: no opinion), as ``ShieldedPolicy`` does for its ``policy``."""
+    factory = load(spec)
+    hook = getattr(factory, "accepts_option", None)
+    if options is not None and callable(hook):
+        verdict = hook(option, dict(options))
+        if verdict is not None:
+            return bool(verdict)
+    accepted = _options(factory)
     return accepted is None or option in accepted
 
 

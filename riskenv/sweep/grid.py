@@ -30,7 +30,7 @@ def resolve_options(name: str, given: Mapping[str, Any], alpha: float) -> dict[s
     return its options with the defaults filled in: the fields of its ``config``
     dataclass (α left out: each row has its own), then the ``given`` ones. ``ValueError``
     if it cannot be built, or builds no policy (:func:`riskenv.envs.registry.make`)."""
-    takes_alpha = registry.accepts(name, "alpha")
+    takes_alpha = registry.accepts(name, "alpha", given)
     try:
         policy = registry.make(name, **given, **({"alpha": alpha} if takes_alpha else {}))
     except ValueError:
@@ -104,7 +104,7 @@ class Sweep:
         """(policy, α) of each row of one scenario; α ``None`` for a policy without α."""
         out: list[tuple[PolicyEntry, float | None]] = []
         for entry in self.policies:
-            takes_alpha = registry.accepts(entry.name, "alpha")
+            takes_alpha = registry.accepts(entry.name, "alpha", dict(entry.options))
             out.extend((entry, a) for a in (self.alphas if takes_alpha else (None,)))
         return out
 
