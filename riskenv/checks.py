@@ -39,16 +39,16 @@ def plain_numbers(value: Any) -> Any:
     return value
 
 
-def from_fields(values: Mapping[str, Any], kind: type, label: str) -> Any:
+def from_fields(values: Mapping[str, Any], kind: type, label: str, noun: str = "field") -> Any:
     """The dataclass ``kind`` built from a mapping of its fields (as a CLI option such
     as ``--option 'belief={model="cv"}'`` gives); an unknown key raises ``ValueError``
-    naming it and ``label``."""
+    naming it and ``label`` (``noun``: what the message calls the fields, e.g. ``key``)."""
     known = {f.name for f in dataclasses.fields(kind)}
     unknown = sorted(set(values) - known)
     if unknown:
         raise ValueError(
-            f"{label}: unknown field(s) {', '.join(map(repr, unknown))}; "
-            f"fields are: {', '.join(sorted(known))}"
+            f"{label}: unknown {noun}(s) {', '.join(map(repr, unknown))}; "
+            f"{noun}s are: {', '.join(sorted(known))}"
         )
     return kind(**values)
 

@@ -16,7 +16,9 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-from scipy.stats import binomtest, t
+from scipy.stats import binomtest
+
+from riskenv.episodes.records import mean_ci95
 
 KINDS = ("collisions_robot", "collisions_obstacle", "collisions_wall")
 
@@ -25,18 +27,6 @@ def wilson(successes: int, n: int) -> tuple[float, float]:
     """The Wilson 95% interval of ``successes`` out of ``n``."""
     ci = binomtest(successes, n).proportion_ci(confidence_level=0.95, method="wilson")
     return ci.low, ci.high
-
-
-def mean_ci(values: Sequence[float]) -> tuple[float, float]:
-    """The mean and the half-width of its 95% t interval (nan for none)."""
-    n = len(values)
-    if n == 0:
-        return math.nan, math.nan
-    m = sum(values) / n
-    if n == 1:
-        return m, math.nan
-    sd = math.sqrt(sum((v - m) ** 2 for v in values) / (n - 1))
-    return m, t.ppf(0.975, n - 1) * sd / math.sqrt(n)
 
 
 def rows_of(directory: Path) -> list[dict[str, str]]:
@@ -57,7 +47,7 @@ def summarise(episodes: list[dict[str, str]]) -> dict[str, object]:
              if e["success"] in ("True", "true", "1")]  # fmt: skip
     kinds = {k: sum(int(float(e[k])) for e in ran) for k in KINDS}
     return {"n": len(ran), "failed": len(episodes) - len(ran), "wins": wins, "low": low,
-            "high": high, "time": mean_ci(times), **kinds}  # fmt: skip
+            "high": high, "time": mean_ci95(times), **kinds}  # fmt: skip
 
 
 def table(directories: Sequence[Path]) -> str:

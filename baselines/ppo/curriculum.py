@@ -117,8 +117,7 @@ def fill_slots(names: Sequence[str], slots: int) -> list[str]:
             chosen.append(name)
             left -= size
         turn += 1
-    two, three = TOP_UP
-    chosen += {0: [], 1: [], 2: [two], 3: [three], 4: [two, two]}[left] if left <= 4 else []
     if left == 1 or left > 4:  # only when every scene is larger than the slots
         raise ValueError(f"cannot fill {slots} slots with scenes {list(names)}")
-    return chosen
+    two, three = TOP_UP
+    return chosen + {0: [], 2: [two], 3: [three], 4: [two, two]}[left]

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from riskenv.checks import is_integer, is_number
+from riskenv.checks import from_fields, is_integer, is_number
 
 MODELS = ("gaussian", "range_bearing")
 """Sensor noise models."""
@@ -120,14 +120,7 @@ def sensor_config(value: Any) -> SensorConfig:
     if isinstance(value, SensorConfig):
         return value
     if isinstance(value, Mapping):
-        known = {f.name for f in fields(SensorConfig)}
-        unknown = sorted(set(value) - known)
-        if unknown:
-            raise ValueError(
-                f"sensor: unknown key(s) {', '.join(map(repr, unknown))}; "
-                f"keys are: {', '.join(sorted(known))}"
-            )
-        return SensorConfig(**value)
+        return from_fields(value, SensorConfig, "sensor", noun="key")
     raise ValueError(f"sensor must be a SensorConfig or a mapping of its keys, got {value!r}")
 
 
