@@ -3,7 +3,9 @@ error names the policy (issue 20, classes 3 and 8)."""
 
 import json
 import math
+from pathlib import Path
 
+import fault_policies
 import numpy as np
 import pytest
 
@@ -111,6 +113,9 @@ def test_os_exit_in_the_harness_process_fails_the_episode(capsys):
     assert main(["--policy", "fault_policies:Exits", "random", *SHORT]) == 1
     err = capsys.readouterr().err
     assert "failed: ProcessExit: the policy called os._exit(0), which would end the harness" in err
+    line = next(i for i, text in enumerate(Path(fault_policies.__file__).read_text().splitlines(), 1)
+                if "os._exit(self.code)" in text)  # fmt: skip
+    assert f"(at {fault_policies.__file__}:{line})" in err  # the policy's line, not alarm.py's
 
 
 def test_an_episodes_csv_that_is_not_utf8_is_named_with_its_line(tmp_path, capsys):

@@ -133,13 +133,14 @@ def test_imitate_writes_a_checkpoint_that_train_init_fine_tunes(tmp_path):
     assert meta["training"]["evaluation"]["scenario"] == "circle-2"
     assert (cloned / "dataset.npz").is_file()
     code = ppo_main(["train", "--init", str(cloned), "--out", str(tuned), "--scenario", "circle-2",
-                     "--copies", "1", "--n-steps", "16", "--batch-size", "32", "--timesteps",
-                     "32", "--eval-every", "32", "--eval-episodes", "1", "--quiet"])  # fmt: skip
+                     "--copies", "1", "--n-steps", "16", "--batch-size", "32", "--n-epochs", "2",
+                     "--timesteps", "32", "--eval-every", "32", "--eval-episodes", "1", "--quiet"])  # fmt: skip
     assert code == 0
     fine = checkpoints.load(tuned)
     assert fine.features == WIDE and extractor_of(fine.model.policy) == "deepsets"
     assert fine.meta["training"]["init"]["method"] == "behaviour cloning"
     assert fine.meta["training"]["stage"] == 1
+    assert fine.meta["training"]["config"]["n_epochs"] == 2 and fine.model.n_epochs == 2
 
 
 @pytest.mark.parametrize(

@@ -92,6 +92,7 @@ def test_the_cli_trains_the_single_agent_view_with_normalisation(tmp_path):
         (["--scenario", "nowhere"], "unknown scenario 'nowhere'"),
         (["--timesteps", "0"], "timesteps must be an integer >= 1, got 0"),
         (["--copies", "-2"], "copies must be an integer >= 1, got -2"),
+        (["--n-epochs", "0"], "n_epochs must be an integer >= 1, got 0"),
         (["--seed", "-1"], "seed must be an integer >= 0, got -1"),
         (["--single-agent", "--others", "nosuch"], "unknown policy 'nosuch'"),
         (["--collision-weight", "5"], "collision_weight must be a number <= 0, got 5.0"),

@@ -34,7 +34,7 @@ from baselines.ppo.extractor import extractor_of, policy_kwargs
 from baselines.ppo.vec_env import RobotSlotsVecEnv, SlotMonitor
 from riskenv import RewardWeights
 from riskenv.episodes.records import EpisodeRecord
-from riskenv.evaluate import evaluation as evaluate
+from riskenv.evaluate import execution as evaluate
 from riskenv.results.files import atomic_write
 from riskenv.scenarios import presets as scenarios
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import sys
 import threading
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -23,7 +24,12 @@ class _Overdue(StopEpisode):
 
 
 class ProcessExit(RuntimeError):
-    """A policy called ``os._exit`` in the harness's own process (one worker)."""
+    """A policy called ``os._exit`` in the harness's own process (one worker);
+    ``raised_at`` is the caller's ``file:line``, which the episode's error names."""
+
+    def __init__(self, message: str, raised_at: str) -> None:
+        super().__init__(message)
+        self.raised_at = raised_at
 
 
 class _Late(StopEpisode):
@@ -38,9 +44,11 @@ def no_process_exit() -> Iterator[None]:
     real = os._exit
 
     def refuse(code: int) -> None:
+        caller = sys._getframe(1)
         raise ProcessExit(
             f"the policy called os._exit({code}), which would end the harness itself (the "
-            "episode runs in its process with one worker); the episode is failed instead"
+            "episode runs in its process with one worker); the episode is failed instead",
+            f"{caller.f_code.co_filename}:{caller.f_lineno}",
         )
 
     os._exit = refuse  # type: ignore[assignment]

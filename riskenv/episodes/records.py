@@ -186,9 +186,11 @@ def record_problem(record: EpisodeRecord) -> str | None:
 
 
 def failed_record(task: EpisodeTask, err: BaseException) -> EpisodeRecord:
-    """The record of an episode that raised ``err``: the error on one line, where it was raised."""
+    """The record of an episode that raised ``err``: the error on one line, where it was
+    raised (``err.raised_at``, a ``file:line``, where the raising code names its caller)."""
     where = traceback.extract_tb(err.__traceback__)[-1:] if err.__traceback__ else []
-    at = f" (at {where[0].filename}:{where[0].lineno})" if where else ""
+    at = f"{where[0].filename}:{where[0].lineno}" if where else ""
+    at = f" (at {getattr(err, 'raised_at', None) or at})" if at else ""
     error = " ".join(f"{type(err).__name__}: {err}{at}".split())  # one line, for the CSV
     return EpisodeRecord(task.name, task.alpha, task.scenario.name, task.seed, False, error=error)
 

@@ -33,7 +33,8 @@ from riskenv.evaluate.arguments import (
     settings,
     timeout_arg,
 )
-from riskenv.evaluate.evaluation import Evaluation, execute, save
+from riskenv.evaluate.evaluation import Evaluation
+from riskenv.evaluate.execution import execute, save
 from riskenv.results.dataset import DatasetError
 from riskenv.results.lock import check_directory, check_fresh, locked
 from riskenv.results.report import print_failures
