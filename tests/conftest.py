@@ -14,8 +14,9 @@ from riskenv.sim.world import World
 PRESETS = riskenv.scenarios.names()
 
 
-def make_world(robots, obstacles=(), workspace=(10.0, 10.0), substeps=8) -> World:
-    """A world with robots (R 0.25) and obstacles (R 0.35) at the given centres."""
+def make_world(robots, obstacles=(), workspace=(10.0, 10.0), substeps=8, **options) -> World:
+    """A world with robots (R 0.25) and obstacles (R 0.35) at the given centres;
+    ``options``: World's keyword options (``direct_step``)."""
     sc = riskenv.Scenario()
     return World(
         workspace,
@@ -26,6 +27,7 @@ def make_world(robots, obstacles=(), workspace=(10.0, 10.0), substeps=8) -> Worl
         sc.dt,
         substeps,
         max_speed_change=sc.max_relative_speed,
+        **options,
     )
 
 

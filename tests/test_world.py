@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from conftest import make_world
 
-from riskenv.sim.world import COLLISION_SLOP
+from riskenv.sim.world import COLLISION_SLOP, direct_stepper
 
 STILL = np.zeros((2, 2))
 NONE = np.zeros((0, 2))
@@ -144,3 +144,38 @@ def test_an_obstacle_running_into_a_parked_robot_is_not_a_collision():
     for _ in range(25):  # robot_1 drives left into the obstacle: that is a collision
         events += world.step(np.array([(0.0, 0.0), (-1.0, 0.0)]), np.array([(-1.0, 0.0)]))
     assert [e.pair for e in events] == [("robot_1", "obstacle_0")]
+
+
+def test_the_direct_c_step_moves_every_disc_as_space_step_does_bit_for_bit():
+    """Twelve discs driven at random into each other and the walls, two robots parked on
+    the way: pymunk's cpSpaceStep called directly gives Space.step's states and events."""
+    rng = np.random.default_rng(5)
+    robots, obstacles = rng.uniform(1.0, 4.0, (8, 2)), rng.uniform(1.0, 4.0, (4, 2))
+    direct, wrapped = (make_world(robots, obstacles, (5.0, 5.0), direct_step=d) for d in (1, 0))
+    assert direct_stepper(direct._space) is not None  # pymunk 7's internals as expected
+    assert wrapped._c_step is None
+    calls = []
+    space_step = direct._space.step
+    direct._space.step = lambda h: calls.append(h) or space_step(h)
+    contacts = 0
+    for k in range(150):
+        if k in (40, 90):
+            for world in (direct, wrapped):
+                world.park(k // 40)
+        u, w = rng.uniform(-1.0, 1.0, (8, 2)), rng.uniform(-0.8, 0.8, (4, 2))
+        events = [world.step(u, w) for world in (direct, wrapped)]
+        assert events[0] == events[1]
+        contacts += len(events[0])
+        for name in ("robot_positions", "obstacle_positions", "touched", "obstacle_contacts"):
+            a, b = getattr(direct, name)(), getattr(wrapped, name)()
+            assert a.tobytes() == b.tobytes(), (k, name)
+        assert direct._velocities.tobytes() == wrapped._velocities.tobytes()
+    assert contacts > 20  # the callbacks ran many times
+    assert len(calls) == 8  # Space.step only for the first step (its new bodies checked)
+
+
+def test_the_direct_step_is_none_without_pymunks_bookkeeping():
+    class Bare:  # a Space without pymunk 7's deferred-change attributes
+        _space = object()
+
+    assert direct_stepper(Bare()) is None

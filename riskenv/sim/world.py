@@ -22,7 +22,9 @@ apart, and discs pressed together stay within ``COLLISION_SLOP`` of touching.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import pymunk
@@ -45,6 +47,32 @@ their commands stay within a few centimetres of touching)."""
 
 _STATE = batch.BodyFields.POSITION | batch.BodyFields.VELOCITY  # records [x, y, vx, vy]
 _VELOCITY = batch.BodyFields.VELOCITY
+
+
+def direct_stepper(space: pymunk.Space) -> Callable[[float], None] | None:
+    """pymunk's C ``cpSpaceStep`` bound to ``space``, or None where pymunk's internals
+    are not those of 7.x (then use ``space.step``).
+
+    ``Space.step`` (pymunk 7) is Python around that one C call: it checks newly added
+    bodies' masses, locks the space, then applies the additions, removals and
+    post-step callbacks that collision callbacks deferred. :meth:`World.step` calls
+    the C function directly only when none of that is pending, with the space locked
+    as ``Space.step`` locks it; its callbacks defer nothing (they only count contacts),
+    so the physics is the same, bit for bit (``tests/test_world.py``). Private API,
+    hence the check of each attribute it relies on and the fallback.
+    """
+    try:
+        from pymunk._chipmunk_cffi import lib
+
+        c_step, handle = lib.cpSpaceStep, space._space
+        pending = (space._bodies_to_check, space._add_later, space._remove_later,
+                   space._post_step_callbacks)  # fmt: skip
+        space._locked  # noqa: B018 -- Space.step's lock, set around the direct call
+    except (ImportError, AttributeError):
+        return None
+    if space.threaded or not all(hasattr(p, "__len__") for p in pending):
+        return None
+    return partial(c_step, handle)
 
 
 @dataclass(frozen=True)
@@ -93,6 +121,7 @@ class World:
         dt: float,
         substeps: int,
         max_speed_change: float,
+        direct_step: bool = True,
     ) -> None:
         self.dt, self.substeps = float(dt), int(substeps)
         self.steps = 0
@@ -132,6 +161,7 @@ class World:
         self._written: np.ndarray | None = None  # the writer's storage, kept alive
         self._order: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._moving = np.ones(self.n_robots, dtype=bool)  # not parked
+        self._c_step = direct_stepper(self._space) if direct_step else None
         self._read_state()
 
     # ------------------------------------------------------------------ construction
@@ -335,11 +365,31 @@ class World:
         # Touched: in contact at the start, or (in _begin) a contact begun during the step;
         # a contact open at the end is one of the two.
         self._touched = (self._contacts[: self.n_robots] > 0) & self._moving
-        h = self.dt / self.substeps
-        for substep in range(self.substeps):
-            self._substep = substep  # read by _begin to time-stamp contacts
-            self._space.step(h)
+        self._advance(self.dt / self.substeps)
         self._recent_pairs = self._step_pairs | set(self._open_pairs)
         self.steps += 1
         self._read_state()
         return list(self._events)
+
+    def _advance(self, h: float) -> None:
+        """The sub-steps of h s: by :func:`direct_stepper` when nothing is pending in
+        the space's Python bookkeeping (new bodies to check, deferred changes), else by
+        ``Space.step``."""
+        space, c_step = self._space, self._c_step
+        if (
+            c_step is None
+            or space._bodies_to_check
+            or space._add_later
+            or (space._remove_later or space._post_step_callbacks)
+        ):
+            for substep in range(self.substeps):
+                self._substep = substep  # read by _begin to time-stamp contacts
+                space.step(h)
+            return
+        space._locked = True
+        try:
+            for substep in range(self.substeps):
+                self._substep = substep
+                c_step(h)
+        finally:
+            space._locked = False
