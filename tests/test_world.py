@@ -169,7 +169,7 @@ def test_the_direct_c_step_moves_every_disc_as_space_step_does_bit_for_bit():
         for name in ("robot_positions", "obstacle_positions", "touched", "obstacle_contacts"):
             a, b = getattr(direct, name)(), getattr(wrapped, name)()
             assert a.tobytes() == b.tobytes(), (k, name)
-        assert direct._velocities.tobytes() == wrapped._velocities.tobytes()
+        assert direct._velocities.tobytes() == wrapped._velocities.tobytes()  # all bodies'
     assert contacts > 20  # the callbacks ran many times
     assert len(calls) == 8  # Space.step only for the first step (its new bodies checked)
 
@@ -179,3 +179,23 @@ def test_the_direct_step_is_none_without_pymunks_bookkeeping():
         _space = object()
 
     assert direct_stepper(Bare()) is None
+
+
+def test_the_float_write_of_the_controls_equals_the_numpy_write_bit_for_bit():
+    """As built, the control targets are written in plain floats; forced to the indexed
+    numpy path (the one used once a robot is parked), the same world moves the same."""
+    rng = np.random.default_rng(8)
+    robots, obstacles = rng.uniform(1.0, 4.0, (6, 2)), rng.uniform(1.0, 4.0, (3, 2))
+    floats, arrays = (
+        make_world(robots, obstacles, (5.0, 5.0)),
+        make_world(robots, obstacles, (5.0, 5.0)),
+    )
+    assert floats._body_order()[2] == slice(None)  # the float path
+    k = 9
+    arrays._order = (np.arange(0, 2 * k, 2), np.arange(1, 2 * k, 2), np.arange(k))
+    for _ in range(100):
+        u, w = rng.uniform(-1.0, 1.0, (6, 2)), rng.uniform(-0.8, 0.8, (3, 2))
+        assert floats.step(u, w) == arrays.step(u, w)
+        assert floats._written.tobytes() == arrays._written.tobytes()
+        assert floats._state.tobytes() == arrays._state.tobytes()
+    assert isinstance(arrays._body_order()[2], np.ndarray)  # it stayed on the numpy path

@@ -47,6 +47,7 @@ their commands stay within a few centimetres of touching)."""
 
 _STATE = batch.BodyFields.POSITION | batch.BodyFields.VELOCITY  # records [x, y, vx, vy]
 _VELOCITY = batch.BodyFields.VELOCITY
+_EVERY = slice(None)  # the controls' disc slots when every disc has its control
 
 
 def direct_stepper(space: pymunk.Space) -> Callable[[float], None] | None:
@@ -143,8 +144,8 @@ class World:
         self._controls = [d[1] for d in robots + obstacles]
         self._joints = [d[2] for d in robots + obstacles]
         self.n_robots, self.n_obstacles = len(robots), len(obstacles)
-        self._contacts = np.zeros(len(self._bodies), dtype=int)  # open contacts per body
-        self._touched = np.zeros(self.n_robots, dtype=bool)
+        self._contacts = [0] * len(self._bodies)  # open contacts per body
+        self._touched = [False] * self.n_robots
         self.parked = np.zeros(self.n_robots, dtype=bool)
         self._events: list[CollisionEvent] = []
         self._obstacle_contacts = np.zeros(self.n_obstacles, dtype=np.uint8)
@@ -160,7 +161,7 @@ class World:
         self._reader, self._writer = batch.Buffer(), batch.Buffer()
         self._written: np.ndarray | None = None  # the writer's storage, kept alive
         self._order: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._moving = np.ones(self.n_robots, dtype=bool)  # not parked
+        self._moving = [True] * self.n_robots  # not parked
         self._c_step = direct_stepper(self._space) if direct_step else None
         self._read_state()
 
@@ -284,7 +285,7 @@ class World:
             k = len(discs)
             if discs == list(range(0, 2 * k, 2)) and controls == [(2 * j + 1, j) for j in range(k)]:
                 # as built, each disc then its control: slices (views) index faster than arrays
-                self._order = (slice(0, 2 * k, 2), slice(1, 2 * k, 2), slice(None))
+                self._order = (slice(0, 2 * k, 2), slice(1, 2 * k, 2), _EVERY)
                 return self._order
             self._order = (
                 np.array(discs, dtype=np.intp),
@@ -324,7 +325,7 @@ class World:
 
     def touched(self) -> np.ndarray:
         """(n,) bool: robots that touched anything during the last step."""
-        return self._touched.copy()
+        return np.array(self._touched, dtype=bool)
 
     # ---------------------------------------------------------------------- dynamics
 
@@ -350,26 +351,42 @@ class World:
         """
         if self._space is None:
             raise RuntimeError("this world was closed (env.close()); call reset() first")
-        commands = np.concatenate([robot_velocities, obstacle_velocities])
-        _, control_records, control_slots = self._body_order()
-        n = self.substeps
-        targets = (n * commands - self._state[:, 2:]) / (n - 1)  # coasting: the velocities now
-        velocities = self._velocities  # every body's, in the space's order
-        velocities[control_records] = targets[control_slots]  # parked robots have no control
-        self._written = velocities.ravel()
-        self._writer.set_float_buf(self._written)
-        batch.set_space_bodies(self._space, _VELOCITY, self._writer)
+        self._write_controls(robot_velocities, obstacle_velocities)
         self._events = []
         self._obstacle_contacts[:] = 0
         self._step_pairs = set(self._open_pairs)
         # Touched: in contact at the start, or (in _begin) a contact begun during the step;
         # a contact open at the end is one of the two.
-        self._touched = (self._contacts[: self.n_robots] > 0) & self._moving
+        contacts = self._contacts
+        self._touched = [m and contacts[i] > 0 for i, m in enumerate(self._moving)]
         self._advance(self.dt / self.substeps)
         self._recent_pairs = self._step_pairs | set(self._open_pairs)
         self.steps += 1
         self._read_state()
         return list(self._events)
+
+    def _write_controls(
+        self, robot_velocities: np.ndarray, obstacle_velocities: np.ndarray
+    ) -> None:
+        """Set each control body to its disc's target (n·u − v_coast) / (n − 1), every
+        other body to the velocity it has, in one bulk write."""
+        _, control_records, control_slots = self._body_order()
+        n = self.substeps
+        if control_slots is _EVERY:  # as built: disc k, then its control; in plain floats
+            commands = robot_velocities.tolist() + obstacle_velocities.tolist()
+            flat: list[float] = []
+            for (_, _, vx, vy), (ux, uy) in zip(self._state.tolist(), commands, strict=True):
+                flat += (vx, vy, (n * ux - vx) / (n - 1), (n * uy - vy) / (n - 1))
+            flat += self._velocities[len(commands) * 2 :].ravel().tolist()  # the static body
+            self._written = np.array(flat)
+        else:  # the same doubles by numpy, in the space's order
+            commands = np.concatenate([robot_velocities, obstacle_velocities])
+            targets = (n * commands - self._state[:, 2:]) / (n - 1)  # coasting: velocities now
+            velocities = self._velocities  # every body's, in the space's order
+            velocities[control_records] = targets[control_slots]  # parked: no control
+            self._written = velocities.ravel()
+        self._writer.set_float_buf(self._written)
+        batch.set_space_bodies(self._space, _VELOCITY, self._writer)
 
     def _advance(self, h: float) -> None:
         """The sub-steps of h s: by :func:`direct_stepper` when nothing is pending in
