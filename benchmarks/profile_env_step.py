@@ -83,6 +83,7 @@ def _instrument(env, spent: dict[str, float]) -> list[tuple[object, str, object]
         (navigation, "reward_term_rows", "rewards"),
         (simulation, "obstacle_motion", "obstacle motion"),
         (simulation, "obstacle_motion_floats", "obstacle motion"),
+        (simulation, "obstacle_step_floats", "obstacle motion"),
     ]
     undo = []
     for module, name, part in patches:

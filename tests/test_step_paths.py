@@ -16,16 +16,28 @@ from riskenv.sim.metrics import (
     min_pair_distance,
     min_squared_distances,
 )
-from riskenv.sim.obstacles import FLOAT_PATH_MAX, obstacle_motion, obstacle_motion_floats
+from riskenv.sim.obstacles import (
+    FLOAT_PATH_MAX,
+    obstacle_motion,
+    obstacle_motion_floats,
+    obstacle_step_floats,
+)
 
 KW = {"radius": 0.35, "workspace": (10.0, 8.0), "dt": 0.2}
 
 
 def both_motions(v, p, seed, **model):
-    """Both paths from the same generator state; also the generators' next draws."""
-    a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+    """Both paths from the same generator state; also the generators' next draws. The
+    env's own float step (velocities and manoeuvres) is checked against both here."""
+    a, b, c = (np.random.default_rng(seed) for _ in range(3))
     ref, fast = obstacle_motion(v, p, a, **model), obstacle_motion_floats(v, p, b, **model)
-    return ref, fast, a.random(), b.random()
+    velocities, manoeuvres = obstacle_step_floats(v, p, c, **model)
+    assert velocities.tobytes() == fast.velocities.tobytes()
+    assert manoeuvres.dtype == np.uint8
+    assert manoeuvres.tolist() == ref.manoeuvres.tolist()
+    next_ref, next_fast = a.random(), b.random()
+    assert c.random() == next_fast  # the same draws were taken
+    return ref, fast, next_ref, next_fast
 
 
 def assert_same_motion(ref, fast):

@@ -157,7 +157,7 @@ class EpisodeRecorder:
         flags = np.zeros(m, dtype=np.uint8) if manoeuvres is None else manoeuvres
         self._manoeuvres.append(np.array(flags, dtype=np.uint8).reshape(m))
         arrived = np.asarray(arrived, dtype=bool)
-        if arrived.any():
+        if np.count_nonzero(arrived):  # arrived.any(), without its reduction's cost
             new = arrived & np.isnan(self._arrival)
             self._arrival[new] = round(self.steps * self.dt, 9)  # 6.8, not 6.800000000000001
         self.events.extend(events)

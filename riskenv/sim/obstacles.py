@@ -100,10 +100,48 @@ def obstacle_motion_floats(
     dt: float,
 ) -> ObstacleMotion:
     """:func:`obstacle_motion` in plain floats, the same draws and the same doubles."""
+    out, clamped, reflected, _ = _motion_rows(velocities, positions, rng, noise_std, max_speed,
+                                              radius, workspace, dt)  # fmt: skip
+    return ObstacleMotion(
+        np.array(out, dtype=float).reshape(-1, 2),
+        np.array(clamped, dtype=bool),
+        np.array(reflected, dtype=bool).reshape(-1, 2),
+    )
+
+
+def obstacle_step_floats(
+    velocities: np.ndarray,
+    positions: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    noise_std: float,
+    max_speed: float,
+    radius: float,
+    workspace: tuple[float, float],
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """What the environment needs of :func:`obstacle_motion_floats`: the velocities
+    (m, 2) and the manoeuvres (m,) uint8 (:attr:`ObstacleMotion.manoeuvres`)."""
+    out, _, _, flags = _motion_rows(velocities, positions, rng, noise_std, max_speed,
+                                    radius, workspace, dt)  # fmt: skip
+    return np.array(out, dtype=float).reshape(-1, 2), np.array(flags, dtype=np.uint8)
+
+
+def _motion_rows(
+    velocities: np.ndarray,
+    positions: np.ndarray,
+    rng: np.random.Generator,
+    noise_std: float,
+    max_speed: float,
+    radius: float,
+    workspace: tuple[float, float],
+    dt: float,
+) -> tuple[list, list, list, list]:
+    """Per obstacle in plain floats: (vx, vy), clamped, (reflected x, y), manoeuvre flags."""
     noise = rng.standard_normal(velocities.shape).tolist()
     low, high = max_speed * max_speed * (1 - _SPEED_BAND), max_speed * max_speed * (1 + _SPEED_BAND)
     far_x, far_y = workspace[0] - radius, workspace[1] - radius
-    out, clamped, reflected = [], [], []
+    out, clamped, reflected, flags = [], [], [], []
     rows = zip(velocities.tolist(), noise, positions.tolist(), strict=True)
     for (vx, vy), (zx, zy), (px, py) in rows:
         vx, vy = vx + noise_std * zx, vy + noise_std * zy
@@ -118,11 +156,8 @@ def obstacle_motion_floats(
         out.append((-vx if flip_x else vx, -vy if flip_y else vy))
         clamped.append(fast)
         reflected.append((flip_x, flip_y))
-    return ObstacleMotion(
-        np.array(out, dtype=float).reshape(-1, 2),
-        np.array(clamped, dtype=bool),
-        np.array(reflected, dtype=bool).reshape(-1, 2),
-    )
+        flags.append((REFLECTION if flip_x or flip_y else 0) + (SPEED_CLAMP if fast else 0))
+    return out, clamped, reflected, flags
 
 
 def next_velocities(velocities: np.ndarray, positions: np.ndarray, rng: np.random.Generator,

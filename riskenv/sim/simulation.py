@@ -17,7 +17,7 @@ import numpy as np
 from riskenv.scenarios.placement import Layout
 from riskenv.scenarios.scenario import Scenario
 from riskenv.sim.metrics import EpisodeRecorder
-from riskenv.sim.obstacles import FLOAT_PATH_MAX, obstacle_motion, obstacle_motion_floats
+from riskenv.sim.obstacles import FLOAT_PATH_MAX, obstacle_motion, obstacle_step_floats
 from riskenv.sim.render import Frame
 from riskenv.sim.sensing import Sensor
 from riskenv.sim.world import CollisionEvent, World
@@ -43,6 +43,10 @@ class Simulation:
         self.sensor = Sensor(
             scenario.sensor, scenario.sigma_meas, scenario.robot_radius, scenario.obstacle_radius
         )
+        self._motion_model = {
+            "noise_std": scenario.obstacle_velocity_noise, "max_speed": scenario.obstacle_max_speed,
+            "radius": scenario.obstacle_radius, "workspace": scenario.workspace, "dt": scenario.dt,
+        }  # fmt: skip
 
     def close(self) -> None:
         """Release the physics of the last episode, if any (:meth:`World.close`): its
@@ -98,25 +102,27 @@ class Simulation:
         Commands of robots that have arrived are ignored; a robot that arrives is parked.
         """
         sc, world = self.scenario, self.world
-        small = sc.n_obstacles <= FLOAT_PATH_MAX  # the same doubles, fewer numpy calls
-        motion = (obstacle_motion_floats if small else obstacle_motion)(
-            self._obstacle_velocities, self._truth, self._motion,
-            noise_std=sc.obstacle_velocity_noise, max_speed=sc.obstacle_max_speed,
-            radius=sc.obstacle_radius, workspace=sc.workspace, dt=sc.dt,
-        )  # fmt: skip
-        self._obstacle_velocities = motion.velocities
-        events = world.step(commands, self._obstacle_velocities)
-        manoeuvres = motion.manoeuvres | world.obstacle_contacts()
+        model = self._motion_model
+        if sc.n_obstacles <= FLOAT_PATH_MAX:  # the same doubles, fewer numpy calls
+            velocities, manoeuvres = obstacle_step_floats(
+                self._obstacle_velocities, self._truth, self._motion, **model
+            )
+        else:
+            motion = obstacle_motion(self._obstacle_velocities, self._truth, self._motion, **model)
+            velocities, manoeuvres = motion.velocities, motion.manoeuvres
+        self._obstacle_velocities = velocities
+        events = world.step(commands, velocities)
+        manoeuvres = manoeuvres | world.obstacle_contacts()
         positions = world.robot_positions()
         self.velocities = (positions - self.positions) / sc.dt
         self.positions = positions
         before, self.distance = self.distance, _distances(positions, self.goals)
         arrived = self.active & (self.distance <= sc.goal_tolerance)
-        if arrived.any():
+        if True in arrived.tolist():  # arrived.any(), without its reduction's cost
             for i in np.flatnonzero(arrived):
                 world.park(int(i))
             self.active &= ~arrived
-        if not self.active.all():
+        if False in self.active.tolist():
             self.velocities[~self.active] = 0.0  # a parked robot is a still disc from now on
         self._truth = truth = world.obstacle_positions()
         self.sensor.observe(positions, truth)
