@@ -7,6 +7,7 @@ import pytest
 from conftest import fixed_env
 
 import riskenv
+from riskenv.envs.rewards import TERMS
 
 ZERO = np.zeros(2, dtype=np.float32)
 
@@ -69,7 +70,8 @@ def test_reward_is_the_sum_of_its_documented_terms():
     assert terms["progress"] == pytest.approx(w.progress * 0.2)
     assert terms["time"] == w.time
     assert terms["goal"] == terms["collision"] == 0.0
-    assert rewards["robot_0"] == pytest.approx(sum(terms.values()))
+    assert rewards["robot_0"] == sum(terms.values())  # the same double, summed in order
+    assert tuple(terms) == TERMS
     assert infos["robot_0"]["distance_to_goal"] == pytest.approx(3.8)
 
 

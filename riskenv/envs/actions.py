@@ -31,15 +31,16 @@ def to_commands(
         raise ValueError(
             f"actions must be a dict from agent name to action, got {type(actions).__name__}"
         )
-    if len(actions) != len(agents) or any(a not in actions for a in agents):
+    values = [actions[a] for a in agents if a in actions]
+    if len(actions) != len(agents) or len(values) != len(agents):
         _check_keys(actions, agents, possible_agents)
     n = len(possible_agents)
     if not agents:
         return np.zeros((n, 2)), np.zeros(n, dtype=bool)
-    values = [actions[a] for a in agents]
-    pairs = _float_pairs(values) if len(agents) <= FLOAT_AGENTS_MAX else None
-    if pairs is not None:
-        return _float_commands(pairs, agents, possible_agents, float(v_max))
+    if len(agents) <= FLOAT_AGENTS_MAX:
+        fast = _float_commands(values, agents, possible_agents, float(v_max))
+        if fast is not None:
+            return fast
     for agent, value in zip(agents, values, strict=True):
         _check_real(agent, value)
     try:
@@ -73,30 +74,26 @@ are checked and clipped in plain floats (:func:`_float_commands`): numpy's cost 
 dominates on tiny arrays. The same doubles and errors as the array path."""
 
 
-def _float_pairs(values: list[Any]) -> list[list[float]] | None:
-    """``[vx, vy]`` per value when every value is a (2,) real ndarray, else None."""
-    pairs = []
-    for value in values:
+def _float_commands(
+    values: list[Any], agents: Sequence[str], possible_agents: Sequence[str], v_max: float
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`to_commands` in plain floats when every value is a (2,) real ndarray (the
+    usual case), else None (the array path then checks and raises)."""
+    rows, changed, bad = [], [], None
+    for agent, value in zip(agents, values, strict=True):
         if type(value) is not np.ndarray or value.shape != (2,):
             return None
         if value.dtype.kind not in REAL_KINDS:
             return None
-        pairs.append(value.tolist())
-    return pairs
-
-
-def _float_commands(
-    pairs: list[list[float]], agents: Sequence[str], possible_agents: Sequence[str], v_max: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`to_commands` for checked (vx, vy) pairs, in plain floats."""
-    rows, changed = [], []
-    for agent, (x, y) in zip(agents, pairs, strict=True):
+        x, y = value.tolist()
         x, y = float(x), float(y)
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise ValueError(f"action for {agent} must be finite, got {[x, y]}")
+        if bad is None and not (math.isfinite(x) and math.isfinite(y)):
+            bad = f"action for {agent} must be finite, got {[x, y]}"  # once all are checked
         cx, cy = min(max(x, -v_max), v_max), min(max(y, -v_max), v_max)
         rows.append((cx, cy))
         changed.append(cx != x or cy != y)
+    if bad is not None:
+        raise ValueError(bad)
     n = len(possible_agents)
     if len(agents) == n:  # every agent live: the commands are the clipped actions
         return np.array(rows, dtype=np.float64).reshape(n, 2), np.array(changed, dtype=bool)

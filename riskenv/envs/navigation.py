@@ -12,7 +12,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from riskenv.envs.actions import to_commands
 from riskenv.envs.observation import ObservationLayout
-from riskenv.envs.rewards import TERMS, RewardWeights, reward_term_rows
+from riskenv.envs.rewards import RewardWeights, reward_term_rows
 from riskenv.envs.state import encode_state, state_space
 from riskenv.scenarios import presets as scenarios
 from riskenv.scenarios.placement import Layout, check_layout, sample_layout
@@ -203,16 +203,18 @@ class RiskNavEnv(ParallelEnv):
         rewards, terminations, truncations, infos = {}, {}, {}, {}
         for a in live:
             i = index[a]
-            values = terms[i]
-            total = 0.0
-            for value in values:
-                total += value  # as sum(reward_terms(...).values()): 0 + progress + goal + ...
-            rewards[a] = total
+            progress, goal, collision, time = terms[i]  # the TERMS, in order
+            rewards[a] = 0.0 + progress + goal + collision + time  # as sum(terms.values())
             terminations[a] = arrived[i]
             truncations[a] = truncate and not arrived[i]
             infos[a] = {
                 "cost": 1.0 if touched[i] else 0.0,
-                "reward_terms": dict(zip(TERMS, values, strict=True)),
+                "reward_terms": {
+                    "progress": progress,
+                    "goal": goal,
+                    "collision": collision,
+                    "time": time,
+                },  # the TERMS
                 "distance_to_goal": distance[i],
                 "collisions": contacts[i],
                 "action_clipped": clipped_list[i],
