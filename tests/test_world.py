@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from conftest import make_world
 
-from riskenv.sim.world import COLLISION_SLOP, direct_stepper
+from riskenv.sim.world import COLLISION_SLOP, FLOAT_WRITE_MAX, direct_stepper
 
 STILL = np.zeros((2, 2))
 NONE = np.zeros((0, 2))
@@ -190,7 +190,7 @@ def test_the_float_write_of_the_controls_equals_the_numpy_write_bit_for_bit():
         make_world(robots, obstacles, (5.0, 5.0)),
         make_world(robots, obstacles, (5.0, 5.0)),
     )
-    assert floats._body_order()[2] == slice(None)  # the float path
+    assert floats._body_order()[2] == slice(None) and FLOAT_WRITE_MAX >= 9  # the float path
     k = 9
     arrays._order = (np.arange(0, 2 * k, 2), np.arange(1, 2 * k, 2), np.arange(k))
     for _ in range(100):

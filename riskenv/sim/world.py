@@ -49,6 +49,11 @@ _STATE = batch.BodyFields.POSITION | batch.BodyFields.VELOCITY  # records [x, y,
 _VELOCITY = batch.BodyFields.VELOCITY
 _EVERY = slice(None)  # the controls' disc slots when every disc has its control
 
+FLOAT_WRITE_MAX = 10
+"""Up to this many discs, while each has its control, :meth:`World.step` computes the
+control targets in plain floats (numpy's cost per call dominates on tiny arrays); above
+it, or once a robot is parked, with numpy. The same doubles."""
+
 
 def direct_stepper(space: pymunk.Space) -> Callable[[float], None] | None:
     """pymunk's C ``cpSpaceStep`` bound to ``space``, or None where pymunk's internals
@@ -372,7 +377,8 @@ class World:
         other body to the velocity it has, in one bulk write."""
         _, control_records, control_slots = self._body_order()
         n = self.substeps
-        if control_slots is _EVERY:  # as built: disc k, then its control; in plain floats
+        if control_slots is _EVERY and len(self._bodies) <= FLOAT_WRITE_MAX:
+            # as built, disc k then its control, in plain floats
             commands = robot_velocities.tolist() + obstacle_velocities.tolist()
             flat: list[float] = []
             for (_, _, vx, vy), (ux, uy) in zip(self._state.tolist(), commands, strict=True):
