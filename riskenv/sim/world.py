@@ -63,9 +63,11 @@ def direct_stepper(space: pymunk.Space) -> Callable[[float], None] | None:
     bodies' masses, locks the space, then applies the additions, removals and
     post-step callbacks that collision callbacks deferred. :meth:`World.step` calls
     the C function directly only when none of that is pending, with the space locked
-    as ``Space.step`` locks it; its callbacks defer nothing (they only count contacts),
-    so the physics is the same, bit for bit (``tests/test_world.py``). Private API,
-    hence the check of each attribute it relies on and the fallback.
+    as ``Space.step`` locks it; its callbacks defer nothing (they only count contacts)
+    and it never removes a shape (whose Python object ``Space.step`` would release), so
+    the physics is the same, bit for bit (``tests/test_world.py``). Private API of the
+    pinned pymunk 7 range, hence the check of each attribute it relies on and the
+    fallback.
     """
     try:
         from pymunk._chipmunk_cffi import lib
@@ -115,6 +117,8 @@ class World:
         dt: control interval in s; substeps: physics sub-steps per ``dt``.
         max_speed_change: largest velocity change (m/s) a control joint must impose in
             one sub-step; the joint's force is sized to reach it with a margin.
+        direct_step: step the space through :func:`direct_stepper` where it can (the
+            default), else always through ``Space.step``; the physics is the same.
     """
 
     def __init__(
@@ -383,7 +387,7 @@ class World:
             flat: list[float] = []
             for (_, _, vx, vy), (ux, uy) in zip(self._state.tolist(), commands, strict=True):
                 flat += (vx, vy, (n * ux - vx) / (n - 1), (n * uy - vy) / (n - 1))
-            flat += self._velocities[len(commands) * 2 :].ravel().tolist()  # the static body
+            flat += self._velocities[2 * len(commands) :].ravel().tolist()  # static body
             self._written = np.array(flat)
         else:  # the same doubles by numpy, in the space's order
             commands = np.concatenate([robot_velocities, obstacle_velocities])
@@ -399,12 +403,8 @@ class World:
         the space's Python bookkeeping (new bodies to check, deferred changes), else by
         ``Space.step``."""
         space, c_step = self._space, self._c_step
-        if (
-            c_step is None
-            or space._bodies_to_check
-            or space._add_later
-            or (space._remove_later or space._post_step_callbacks)
-        ):
+        pending = space._bodies_to_check or space._add_later or space._remove_later
+        if c_step is None or pending or space._post_step_callbacks:
             for substep in range(self.substeps):
                 self._substep = substep  # read by _begin to time-stamp contacts
                 space.step(h)
