@@ -46,6 +46,25 @@ def test_bench_env_prints_a_table_and_writes_json(tmp_path):
     assert bad.returncode == 2 and message in bad.stderr
 
 
+def test_bench_env_trees_measures_two_trees_interleaved_and_writes_json(tmp_path):
+    out = tmp_path / "trees.json"
+    args = ("benchmarks/bench_env_trees.py", str(ROOT), str(ROOT), "--scenario", "paper-5r4o")
+    done = run(*args, "--steps", "20", "--repeats", "2", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert "paper-5r4o: steps/s, best of 2 × 20 steps, interleaved" in done.stdout
+    result = json.loads(out.read_text())
+    for tag in ("old", "new"):
+        runs = result["runs"][tag]
+        assert len(runs) == 2 and all(Path(r["file"]).parent == ROOT / "riskenv" for r in runs)
+        assert result["best"][tag]["wall"] == max(r["wall"] for r in runs)
+    assert result["ratio"]["cpu"] == result["best"]["new"]["cpu"] / result["best"]["old"]["cpu"]
+    bad = run("benchmarks/bench_env_trees.py", str(ROOT), str(tmp_path))
+    assert bad.returncode == 2
+    assert f"{tmp_path} is not a riskenv source tree (no riskenv/__init__.py)" in bad.stderr
+    bad = run("benchmarks/bench_env_trees.py", str(ROOT), str(ROOT), "--repeats", "0")
+    assert "--steps and --repeats must be >= 1, got 5000 and 0" in bad.stderr
+
+
 def test_run_mpc_reaches_every_goal_without_collisions():
     done = run("examples/run_mpc.py", "--scenario", "paper-3r2o", "--alpha", "0.95", "--seed", "7")
     assert done.returncode == 0, done.stderr
