@@ -1,9 +1,12 @@
 """Where one env step's time goes: µs per step and share per part, random actions.
 
     taskset -c 1 python benchmarks/profile_env_step.py [--scenario paper-3r2o]
-        [--steps 5000] [--repeats 5] [--out benchmarks/results/profile_env_step.json]
+        [--steps 5000] [--repeats 5] [--clock wall|cpu]
+        [--out benchmarks/results/profile_env_step.json]
 
-Each part is timed with ``time.perf_counter`` by wrapping the function that does it on
+Each part is timed with ``time.perf_counter`` (``--clock cpu``: ``time.process_time``,
+which leaves out the time the process waits for a busy core, for a shared machine;
+its reads cost more, which lands in ``other``) by wrapping the function that does it on
 this env instance (the package is not changed): ``actions`` (checking the actions dict,
 :func:`riskenv.envs.actions.to_commands`), ``physics`` (the pymunk world: its step,
 reading positions, parking, contact flags), ``obstacle motion``
@@ -40,40 +43,43 @@ PARTS = ("actions", "physics", "obstacle motion", "manoeuvre record", "sensing",
          "observation", "rewards", "recorder", "infos", "other")  # fmt: skip
 
 
-def _timed(fn, part: str, spent: dict[str, float]):
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+
+
+def _timed(fn, part: str, spent: dict[str, float], clock=time.perf_counter):
     """``fn`` that adds its wall time to ``spent[part]``."""
 
     def wrapper(*args, **kwargs):
-        start = time.perf_counter()
+        start = clock()
         try:
             return fn(*args, **kwargs)
         finally:
-            spent[part] += time.perf_counter() - start
+            spent[part] += clock() - start
 
     return wrapper
 
 
-def _instrument_world(env, spent: dict[str, float]) -> None:
+def _instrument_world(env, spent: dict[str, float], clock) -> None:
     world = env.simulation.world
     for name in ("step", "robot_positions", "obstacle_positions", "park", "touched"):
-        setattr(world, name, _timed(getattr(world, name), "physics", spent))
-    world.obstacle_contacts = _timed(world.obstacle_contacts, "manoeuvre record", spent)
+        setattr(world, name, _timed(getattr(world, name), "physics", spent, clock))
+    world.obstacle_contacts = _timed(world.obstacle_contacts, "manoeuvre record", spent, clock)
 
 
-def _instrument(env, spent: dict[str, float]) -> list[tuple[object, str, object]]:
+def _instrument(env, spent: dict[str, float], clock) -> list[tuple[object, str, object]]:
     """Wrap the parts of ``env``; return (owner, name, original) to undo module patches."""
     sim = env.simulation
-    sim.sensor.observe = _timed(sim.sensor.observe, "sensing", spent)
-    sim.recorder.record = _timed(sim.recorder.record, "recorder", spent)
-    env._observations = _timed(env._observations, "observation", spent)
+    sim.sensor.observe = _timed(sim.sensor.observe, "sensing", spent, clock)
+    sim.recorder.record = _timed(sim.recorder.record, "recorder", spent, clock)
+    env._observations = _timed(env._observations, "observation", spent, clock)
     transition = env._transition
 
     def infos(*args):  # _transition, less the observations and rewards it computes
         before = spent["observation"] + spent["rewards"]
-        start = time.perf_counter()
+        start = clock()
         out = transition(*args)
         inner = spent["observation"] + spent["rewards"] - before
-        spent["infos"] += time.perf_counter() - start - inner
+        spent["infos"] += clock() - start - inner
         return out
 
     env._transition = infos
@@ -91,37 +97,39 @@ def _instrument(env, spent: dict[str, float]) -> list[tuple[object, str, object]
             continue
         original = getattr(module, name)
         undo.append((module, name, original))
-        setattr(module, name, _timed(original, part, spent))
+        setattr(module, name, _timed(original, part, spent, clock))
     manoeuvres = obstacles.ObstacleMotion.manoeuvres
     undo.append((obstacles.ObstacleMotion, "manoeuvres", manoeuvres))
     obstacles.ObstacleMotion.manoeuvres = property(
-        _timed(manoeuvres.fget, "manoeuvre record", spent)
+        _timed(manoeuvres.fget, "manoeuvre record", spent, clock)
     )
     return undo
 
 
-def run(name: str, steps: int, seed: int, profile: bool) -> tuple[float, dict[str, float]]:
+def run(
+    name: str, steps: int, seed: int, profile: bool, clock=time.perf_counter
+) -> tuple[float, dict[str, float]]:
     """Seconds for ``steps`` env steps and, if ``profile``, seconds per part."""
     env = riskenv.parallel_env(name)
     n = env.scenario.n_robots
     actions = np.random.default_rng(seed).uniform(-1, 1, (steps, n, 2)).astype(np.float32)
     spent: dict[str, float] = defaultdict(float)
-    undo = _instrument(env, spent) if profile else []
+    undo = _instrument(env, spent, clock) if profile else []
     try:
         env.reset(seed=seed)
         if profile:
-            _instrument_world(env, spent)
+            _instrument_world(env, spent, clock)
         total = 0.0
         for k in range(steps):
             if not env.agents:
                 env.reset()
                 if profile:
-                    _instrument_world(env, spent)
+                    _instrument_world(env, spent, clock)
             batch = {a: actions[k, i] for i, a in enumerate(env.possible_agents)
                      if a in env.agents}  # fmt: skip
-            start = time.perf_counter()
+            start = clock()
             env.step(batch)
-            total += time.perf_counter() - start
+            total += clock() - start
     finally:
         for owner, attr, original in undo:
             setattr(owner, attr, original)
@@ -136,6 +144,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=5000, help="env steps per run")
     parser.add_argument("--repeats", type=int, default=5, help="runs of each kind; best kept")
     parser.add_argument(
+        "--clock", choices=sorted(CLOCKS), default="wall", help="wall or cpu (a shared machine)"
+    )
+    parser.add_argument(
         "--out", type=Path, default=Path("benchmarks/results/profile_env_step.json")
     )
     args = parser.parse_args()
@@ -143,13 +154,17 @@ def main() -> None:
         parser.error(f"--steps and --repeats must be >= 1, got {args.steps} and {args.repeats}")
     plain, profiled = [], []
     for r in range(args.repeats):  # plain and profiled runs interleaved
-        plain.append(run(args.scenario, args.steps, r, profile=False)[0])
-        profiled.append(run(args.scenario, args.steps, r, profile=True))
+        clock = CLOCKS[args.clock]
+        plain.append(run(args.scenario, args.steps, r, profile=False, clock=clock)[0])
+        profiled.append(run(args.scenario, args.steps, r, profile=True, clock=clock))
     total, spent = min(profiled, key=lambda run: run[0])
     us = {p: 1e6 * spent.get(p, 0.0) / args.steps for p in PARTS}
     timed_total = 1e6 * total / args.steps
     steps_per_s = args.steps / min(plain)
-    us_step, runs = 1e6 / steps_per_s, f"best of {args.repeats} × {args.steps} steps"
+    us_step, runs = (
+        1e6 / steps_per_s,
+        f"best of {args.repeats} × {args.steps} steps, {args.clock} clock",
+    )
     print(f"{args.scenario}: {steps_per_s:,.0f} steps/s untimed ({us_step:.1f} µs/step), {runs}")
     print(f"{'part':<18}{'µs/step':>9}{'share':>8}")
     for p in PARTS:
@@ -159,7 +174,8 @@ def main() -> None:
     meta = machine_meta(load_average=list(os.getloadavg()))
     write_json(args.out, {
         "benchmark": "profile_env_step", "meta": meta, "scenario": args.scenario,
-        "steps": args.steps, "repeats": args.repeats, "steps_per_s": steps_per_s,
+        "steps": args.steps, "repeats": args.repeats, "clock": args.clock,
+        "steps_per_s": steps_per_s,
         "us_per_step_timed": timed_total, "parts": rows,
     })  # fmt: skip
     print(f"wrote {args.out}")
