@@ -1,7 +1,12 @@
 """Environment speed: env steps per second with random actions (physics + sensing, no policy).
 
     taskset -c 1 python benchmarks/bench_env.py [--steps 5000] [--peer-steps 1000]
-        [--repeats 5] [--sizes 3 5 10 20] [--out benchmarks/results/bench_env.json]
+        [--repeats 5] [--sizes 3 5 10 20] [--clock wall|cpu]
+        [--out benchmarks/results/bench_env.json]
+
+Steps are timed by wall clock (``time.perf_counter``), or with ``--clock cpu`` by
+``time.process_time``, which leaves out the time the process waits for a core that
+other jobs share (a busy machine's figure, closer to an idle core's).
 
 **Table 1, scenarios.** Random actions are drawn before timing; an episode that ends is
 reset outside the timer. Each row is the best of ``--repeats`` runs (the machine is
@@ -36,11 +41,14 @@ SCENARIOS = ["paper-3r2o", "paper-5r2o", "paper-5r4o", "random-20r20o"]
 PEER_SIZES = (3, 5, 10, 20)
 TARGET_STEPS_PER_S = 6500.0
 TARGET_PEER_RATIO = 2.0
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
 
 
-def measure(name: str, steps: int, seed: int = 0, world_share: bool = True) -> dict:
-    """Time ``steps`` env steps of ``name``; return steps/s and (optionally) the world's
-    share, timed around the world's step on this instance only."""
+def measure(
+    name: str, steps: int, seed: int = 0, world_share: bool = True, clock=time.perf_counter
+) -> dict:
+    """Time ``steps`` env steps of ``name`` by ``clock``; return steps/s and (optionally)
+    the world's share, timed around the world's step on this instance only."""
     env = riskenv.parallel_env(name)
     n = env.scenario.n_robots
     rng = np.random.default_rng(seed)
@@ -56,9 +64,9 @@ def measure(name: str, steps: int, seed: int = 0, world_share: bool = True) -> d
 
         def timed(*args):
             nonlocal world_time
-            start = time.perf_counter()
+            start = clock()
             out = physics(*args)
-            world_time += time.perf_counter() - start
+            world_time += clock() - start
             return out
 
         world.step = timed
@@ -69,9 +77,9 @@ def measure(name: str, steps: int, seed: int = 0, world_share: bool = True) -> d
         if not env.agents:
             reset()
         batch = {a: actions[k, i] for i, a in enumerate(env.possible_agents) if a in env.agents}
-        start = time.perf_counter()
+        start = clock()
         env.step(batch)
-        total += time.perf_counter() - start
+        total += clock() - start
     return {
         "scenario": name,
         "robots": n,
@@ -83,7 +91,7 @@ def measure(name: str, steps: int, seed: int = 0, world_share: bool = True) -> d
     }
 
 
-def measure_mpe2(n: int, steps: int, seed: int = 0) -> float:
+def measure_mpe2(n: int, steps: int, seed: int = 0, clock=time.perf_counter) -> float:
     """Steps/s of MPE2 ``simple_spread_v3`` with ``n`` agents and landmarks."""
     from mpe2 import simple_spread_v3  # the peer, measured only
 
@@ -98,21 +106,21 @@ def measure_mpe2(n: int, steps: int, seed: int = 0) -> float:
         if not env.agents:
             env.reset()
         batch = dict(zip(env.agents, actions[k], strict=False))
-        start = time.perf_counter()
+        start = clock()
         env.step(batch)
-        total += time.perf_counter() - start
+        total += clock() - start
     return steps / total
 
 
-def peer_rows(sizes: list[int], steps: int, repeats: int) -> list[dict]:
+def peer_rows(sizes: list[int], steps: int, repeats: int, clock=time.perf_counter) -> list[dict]:
     """Best of ``repeats`` steps/s per N, MPE2 (if installed) and riskenv interleaved."""
     peer = importlib.util.find_spec("mpe2") is not None
     best: dict[int, dict[str, float]] = {n: {"mpe2": 0.0, "riskenv": 0.0} for n in sizes}
     for r in range(repeats):
         for n in sizes:
             if peer:
-                best[n]["mpe2"] = max(best[n]["mpe2"], measure_mpe2(n, steps, seed=r))
-            ours = measure(f"random-{n}r{n}o", steps, seed=r, world_share=False)
+                best[n]["mpe2"] = max(best[n]["mpe2"], measure_mpe2(n, steps, r, clock))
+            ours = measure(f"random-{n}r{n}o", steps, seed=r, world_share=False, clock=clock)
             best[n]["riskenv"] = max(best[n]["riskenv"], ours["steps_per_s"])
     rows = []
     for n in sizes:
@@ -147,8 +155,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="runs per row; best kept")
     parser.add_argument("--sizes", type=int, nargs="+", default=list(PEER_SIZES),
                         help="team sizes N of the MPE2 table")  # fmt: skip
+    parser.add_argument(
+        "--clock", choices=sorted(CLOCKS), default="wall", help="wall or cpu (a shared machine)"
+    )
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_env.json"))
     args = parser.parse_args()
+    clock = CLOCKS[args.clock]
     if min(args.steps, args.peer_steps, args.repeats) < 1:
         parser.error(
             f"--steps, --peer-steps and --repeats must be >= 1, got {args.steps}, "
@@ -159,19 +171,20 @@ def main() -> None:
     rows = []
     print(f"{'scenario':<16}{'robots':>7}{'obst.':>6}{'steps/s':>10}{'µs/step':>9}{'world':>7}")
     for name in SCENARIOS:
-        runs = [measure(name, args.steps, seed=r) for r in range(args.repeats)]
+        runs = [measure(name, args.steps, seed=r, clock=clock) for r in range(args.repeats)]
         row = max(runs, key=lambda r: r["steps_per_s"])
         rows.append(row)
         print(
             f"{name:<16}{row['robots']:>7}{row['obstacles']:>6}{row['steps_per_s']:>10.0f}"
             f"{row['us_per_step']:>9.1f}{row['world_share']:>7.0%}"
         )
-    peers = peer_rows(args.sizes, args.peer_steps, args.repeats)
+    peers = peer_rows(args.sizes, args.peer_steps, args.repeats, clock)
     print_peer(peers)
     load = os.getloadavg()
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     meta = machine_meta(load_average=list(load))
-    write_json(args.out, {"benchmark": "env_steps", "meta": meta, "rows": rows, "peer": peers})
+    write_json(args.out, {"benchmark": "env_steps", "meta": meta, "clock": args.clock,
+                          "rows": rows, "peer": peers})  # fmt: skip
     print(f"wrote {args.out}")
 
 

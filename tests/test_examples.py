@@ -30,9 +30,11 @@ def test_go_to_goal_prints_the_episode_metrics():
 
 def test_bench_env_prints_a_table_and_writes_json(tmp_path):
     out = tmp_path / "bench.json"
-    done = run("benchmarks/bench_env.py", "--steps", "30", "--repeats", "1", "--out", str(out))
+    args = ("--steps", "30", "--repeats", "1", "--clock", "cpu", "--out", str(out))
+    done = run("benchmarks/bench_env.py", *args)
     assert done.returncode == 0, done.stderr
     assert "paper-3r2o" in done.stdout and "steps/s" in done.stdout
+    assert json.loads(out.read_text())["clock"] == "cpu"
     rows = json.loads(out.read_text())["rows"]
     assert [r["scenario"] for r in rows] == [
         "paper-3r2o",
