@@ -22,7 +22,9 @@ apart, and discs pressed together stay within ``COLLISION_SLOP`` of touching.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import pymunk
@@ -45,6 +47,40 @@ their commands stay within a few centimetres of touching)."""
 
 _STATE = batch.BodyFields.POSITION | batch.BodyFields.VELOCITY  # records [x, y, vx, vy]
 _VELOCITY = batch.BodyFields.VELOCITY
+_EVERY = slice(None)  # the controls' disc slots when every disc has its control
+
+FLOAT_WRITE_MAX = 10
+"""Up to this many discs, while each has its control, :meth:`World.step` computes the
+control targets in plain floats (numpy's cost per call dominates on tiny arrays); above
+it, or once a robot is parked, with numpy. The same doubles."""
+
+
+def direct_stepper(space: pymunk.Space) -> Callable[[float], None] | None:
+    """pymunk's C ``cpSpaceStep`` bound to ``space``, or None where pymunk's internals
+    are not those of 7.x (then use ``space.step``).
+
+    ``Space.step`` (pymunk 7) is Python around that one C call: it checks newly added
+    bodies' masses, locks the space, then applies the additions, removals and
+    post-step callbacks that collision callbacks deferred. :meth:`World.step` calls
+    the C function directly only when none of that is pending, with the space locked
+    as ``Space.step`` locks it; its callbacks defer nothing (they only count contacts)
+    and it never removes a shape (whose Python object ``Space.step`` would release), so
+    the physics is the same, bit for bit (``tests/test_world.py``). Private API of the
+    pinned pymunk 7 range, hence the check of each attribute it relies on and the
+    fallback.
+    """
+    try:
+        from pymunk._chipmunk_cffi import lib
+
+        c_step, handle = lib.cpSpaceStep, space._space
+        pending = (space._bodies_to_check, space._add_later, space._remove_later,
+                   space._post_step_callbacks)  # fmt: skip
+        space._locked  # noqa: B018 -- Space.step's lock, set around the direct call
+    except (ImportError, AttributeError):
+        return None
+    if space.threaded or not all(hasattr(p, "__len__") for p in pending):
+        return None
+    return partial(c_step, handle)
 
 
 @dataclass(frozen=True)
@@ -81,6 +117,8 @@ class World:
         dt: control interval in s; substeps: physics sub-steps per ``dt``.
         max_speed_change: largest velocity change (m/s) a control joint must impose in
             one sub-step; the joint's force is sized to reach it with a margin.
+        direct_step: step the space through :func:`direct_stepper` where it can (the
+            default), else always through ``Space.step``; the physics is the same.
     """
 
     def __init__(
@@ -93,6 +131,7 @@ class World:
         dt: float,
         substeps: int,
         max_speed_change: float,
+        direct_step: bool = True,
     ) -> None:
         self.dt, self.substeps = float(dt), int(substeps)
         self.steps = 0
@@ -114,8 +153,8 @@ class World:
         self._controls = [d[1] for d in robots + obstacles]
         self._joints = [d[2] for d in robots + obstacles]
         self.n_robots, self.n_obstacles = len(robots), len(obstacles)
-        self._contacts = np.zeros(len(self._bodies), dtype=int)  # open contacts per body
-        self._touched = np.zeros(self.n_robots, dtype=bool)
+        self._contacts = [0] * len(self._bodies)  # open contacts per body
+        self._touched = [False] * self.n_robots
         self.parked = np.zeros(self.n_robots, dtype=bool)
         self._events: list[CollisionEvent] = []
         self._obstacle_contacts = np.zeros(self.n_obstacles, dtype=np.uint8)
@@ -131,7 +170,8 @@ class World:
         self._reader, self._writer = batch.Buffer(), batch.Buffer()
         self._written: np.ndarray | None = None  # the writer's storage, kept alive
         self._order: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._moving = np.ones(self.n_robots, dtype=bool)  # not parked
+        self._moving = [True] * self.n_robots  # not parked
+        self._c_step = direct_stepper(self._space) if direct_step else None
         self._read_state()
 
     # ------------------------------------------------------------------ construction
@@ -254,7 +294,7 @@ class World:
             k = len(discs)
             if discs == list(range(0, 2 * k, 2)) and controls == [(2 * j + 1, j) for j in range(k)]:
                 # as built, each disc then its control: slices (views) index faster than arrays
-                self._order = (slice(0, 2 * k, 2), slice(1, 2 * k, 2), slice(None))
+                self._order = (slice(0, 2 * k, 2), slice(1, 2 * k, 2), _EVERY)
                 return self._order
             self._order = (
                 np.array(discs, dtype=np.intp),
@@ -294,7 +334,7 @@ class World:
 
     def touched(self) -> np.ndarray:
         """(n,) bool: robots that touched anything during the last step."""
-        return self._touched.copy()
+        return np.array(self._touched, dtype=bool)
 
     # ---------------------------------------------------------------------- dynamics
 
@@ -320,26 +360,59 @@ class World:
         """
         if self._space is None:
             raise RuntimeError("this world was closed (env.close()); call reset() first")
-        commands = np.concatenate([robot_velocities, obstacle_velocities])
-        _, control_records, control_slots = self._body_order()
-        n = self.substeps
-        targets = (n * commands - self._state[:, 2:]) / (n - 1)  # coasting: the velocities now
-        velocities = self._velocities  # every body's, in the space's order
-        velocities[control_records] = targets[control_slots]  # parked robots have no control
-        self._written = velocities.ravel()
-        self._writer.set_float_buf(self._written)
-        batch.set_space_bodies(self._space, _VELOCITY, self._writer)
+        self._write_controls(robot_velocities, obstacle_velocities)
         self._events = []
         self._obstacle_contacts[:] = 0
         self._step_pairs = set(self._open_pairs)
         # Touched: in contact at the start, or (in _begin) a contact begun during the step;
         # a contact open at the end is one of the two.
-        self._touched = (self._contacts[: self.n_robots] > 0) & self._moving
-        h = self.dt / self.substeps
-        for substep in range(self.substeps):
-            self._substep = substep  # read by _begin to time-stamp contacts
-            self._space.step(h)
+        contacts = self._contacts
+        self._touched = [m and contacts[i] > 0 for i, m in enumerate(self._moving)]
+        self._advance(self.dt / self.substeps)
         self._recent_pairs = self._step_pairs | set(self._open_pairs)
         self.steps += 1
         self._read_state()
         return list(self._events)
+
+    def _write_controls(
+        self, robot_velocities: np.ndarray, obstacle_velocities: np.ndarray
+    ) -> None:
+        """Set each control body to its disc's target (n·u − v_coast) / (n − 1), every
+        other body to the velocity it has, in one bulk write."""
+        _, control_records, control_slots = self._body_order()
+        n = self.substeps
+        if control_slots is _EVERY and len(self._bodies) <= FLOAT_WRITE_MAX:
+            # as built, disc k then its control, in plain floats
+            commands = robot_velocities.tolist() + obstacle_velocities.tolist()
+            flat: list[float] = []
+            for (_, _, vx, vy), (ux, uy) in zip(self._state.tolist(), commands, strict=True):
+                flat += (vx, vy, (n * ux - vx) / (n - 1), (n * uy - vy) / (n - 1))
+            flat += self._velocities[2 * len(commands) :].ravel().tolist()  # static body
+            self._written = np.array(flat)
+        else:  # the same doubles by numpy, in the space's order
+            commands = np.concatenate([robot_velocities, obstacle_velocities])
+            targets = (n * commands - self._state[:, 2:]) / (n - 1)  # coasting: velocities now
+            velocities = self._velocities  # every body's, in the space's order
+            velocities[control_records] = targets[control_slots]  # parked: no control
+            self._written = velocities.ravel()
+        self._writer.set_float_buf(self._written)
+        batch.set_space_bodies(self._space, _VELOCITY, self._writer)
+
+    def _advance(self, h: float) -> None:
+        """The sub-steps of h s: by :func:`direct_stepper` when nothing is pending in
+        the space's Python bookkeeping (new bodies to check, deferred changes), else by
+        ``Space.step``."""
+        space, c_step = self._space, self._c_step
+        pending = space._bodies_to_check or space._add_later or space._remove_later
+        if c_step is None or pending or space._post_step_callbacks:
+            for substep in range(self.substeps):
+                self._substep = substep  # read by _begin to time-stamp contacts
+                space.step(h)
+            return
+        space._locked = True
+        try:
+            for substep in range(self.substeps):
+                self._substep = substep
+                c_step(h)
+        finally:
+            space._locked = False
