@@ -10,6 +10,7 @@ MPC horizon: μ_{k+i} = F^i μ_k, Σ_{k+i} = F Σ_{k+i-1} Fᵀ + Q.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
@@ -24,6 +25,9 @@ from controllers.negative import MissModel
 from riskenv import Scenario
 from riskenv.checks import is_integer, is_number
 from riskenv.scenarios.sensor import SensorConfig
+
+CLEAR_HISTORY = 12
+"""How many steps' views a belief remembers (:meth:`ObstacleBelief.views`)."""
 
 __all__ = ["KALMANS", "MODELS", "BeliefConfig", "KnownWorld", "ObstacleBelief", "belief_config"]
 
@@ -181,6 +185,9 @@ class ObstacleBelief:
         self._filters: list[KalmanFilter | None] = [None] * m
         self._x, self._P = np.full((m, 4), np.nan), np.full((m, 4, 4), np.nan)
         self._tracked = np.zeros(m, dtype=bool)
+        self._streak = np.zeros(m, dtype=int)  # consecutive updates each track was missed
+        self._unseen = np.zeros(m)  # its mass out of view at its last miss
+        self._clear: deque[tuple] = deque(maxlen=CLEAR_HISTORY)
         self._observers.reset()
         self._robot_history.reset()
         self._initialised = False
@@ -210,8 +217,55 @@ class ObstacleBelief:
             self._filterpy_update(z, seen, origin)
         missed = self._tracked & ~seen
         self._tracked |= seen
+        self._streak = np.where(missed, self._streak + 1, 0)
         if self.misses is not None and missed.any():
             self._condition_on_misses(missed, seen, origin, robots_then)
+        if self.misses is not None:
+            self._remember_view(seen, origin, robots_then)
+
+    def _remember_view(
+        self, seen: np.ndarray, origin: np.ndarray | None, robots: np.ndarray | None
+    ) -> None:
+        """Keep this step's view: the observer, the range and what occluded it."""
+        if origin is None:
+            self._clear.clear()
+            return
+        x = self._x if self.kalman == "batched" else self._stacked()[0]
+        discs, radii = self.misses.occluders(origin, robots, x[seen, :2])
+        view = (np.array(origin, dtype=float), self.misses.max_range, discs, radii)
+        self._clear.append((*view, self.misses.obstacle_radius))
+
+    @property
+    def missed_streak(self) -> np.ndarray:
+        """(M,) int: consecutive updates up to now in which each track was missed."""
+        return self._streak.copy()
+
+    @property
+    def unseen_fraction(self) -> np.ndarray:
+        """(M,): the part of each track's predicted mass the sensor could not see at its
+        last miss (:meth:`controllers.negative.MissModel.condition_with_view`)."""
+        return self._unseen.copy()
+
+    @property
+    def miss_probability(self) -> float | None:
+        """The likelihood of a miss in view the belief uses, or ``None`` without
+        negative information."""
+        return None if self.misses is None else self.misses.p_miss
+
+    @property
+    def views_remembered(self) -> int:
+        """How many of the last steps' views :meth:`views` can give."""
+        return len(self._clear) if self.misses is not None else 0
+
+    def views(self, steps: int) -> list[tuple]:
+        """The sensor's view in each of the last ``steps`` updates, as the arguments of
+        :func:`controllers.clearance.hidden_distance` after the points: (observer,
+        max_range, occluding discs, their radii, obstacle radius)."""
+        if not (is_integer(steps) and 1 <= steps <= self.views_remembered):
+            raise ValueError(
+                f"steps must be an integer in [1, {self.views_remembered}], got {steps!r}"
+            )
+        return list(self._clear)[-steps:]
 
     def _condition_on_misses(
         self, missed: np.ndarray, seen: np.ndarray, origin: np.ndarray | None,
@@ -220,7 +274,10 @@ class ObstacleBelief:
         """Condition the tracks ``missed`` (M,) on their miss, given what occluded the
         sensor then: the other robots and the obstacles measured this step."""
         x, P = (self._x, self._P) if self.kalman == "batched" else self._stacked()
-        x_post, P_post = self.misses.condition(x[missed], P[missed], origin, robots, x[seen, :2])
+        x_post, P_post, unseen = self.misses.condition_with_view(
+            x[missed], P[missed], origin, robots, x[seen, :2]
+        )
+        self._unseen[missed] = unseen
         if self.kalman == "batched":
             self._x[missed], self._P[missed] = x_post, P_post
             return

@@ -23,6 +23,7 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from controllers.belief import BeliefConfig, ObstacleBelief, belief_config
+from controllers.clearance import view_bounded
 from controllers.cost import CostWeights, PlanningProblem, cost, cost_and_gradient, rollout
 from controllers.risk import B_OBS, ellipse_inflation, kappa, r_rr, r_safe
 from controllers.safety import SafetyConfig, SafetyGuard, resolve
@@ -76,6 +77,9 @@ class MPCConfig:
             the solve time, iterations and evaluations count every start (at most
             ``max_iterations`` each).
         safety: the hard check of each first step (:mod:`controllers.safety`).
+        view_bound: with ``"risk"`` inflation, cut the disc of a track missed for long
+            so that it leaves out the ball the sensor saw clear
+            (:func:`controllers.clearance.view_bounded`); ``False``: the disc as it was.
     """
 
     alpha: float = 0.95
@@ -88,6 +92,7 @@ class MPCConfig:
     solver: str = DEFAULT_SOLVER
     warm_starts: tuple[str, ...] = ("shifted", "stop")
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    view_bound: bool = True
 
     def __post_init__(self) -> None:
         starts = self.warm_starts
@@ -122,6 +127,8 @@ class MPCConfig:
             object.__setattr__(self, "safety", from_fields(self.safety, SafetyConfig, "MPC safety"))
         if not isinstance(self.safety, SafetyConfig):
             raise ValueError(f"MPC safety must be a SafetyConfig, got {self.safety!r}")
+        if not isinstance(self.view_bound, bool):
+            raise ValueError(f"MPC view_bound must be True or False, got {self.view_bound!r}")
 
 
 @functools.cache
@@ -199,6 +206,7 @@ class RiskBoundedMPC:
         radii = {"robot_radius": sc.robot_radius, "obstacle_radius": sc.obstacle_radius}
         self._inflate = _inflation(cfg.inflation, cfg.alpha, radii)
         self._r_rr = r_rr(sc.robot_radius)
+        self._base = sc.robot_radius + sc.obstacle_radius + B_OBS  # R_safe at σ = 0
         inset = sc.robot_radius + cfg.wall_margin
         self._lower = np.full(2, inset)
         self._upper = np.asarray(sc.workspace, dtype=float) - inset
@@ -284,6 +292,11 @@ class RiskBoundedMPC:
             if not tracked.all():
                 means, covs = means[:, tracked], covs[:, tracked]
             r_safe, metric = self._inflate(covs)
+            if self.config.view_bound and self.config.inflation == "risk":
+                r_safe = view_bounded(
+                    belief, r_safe, means, tracked, alpha=self.config.alpha, base=self._base,
+                    centre=seen.position,
+                )  # fmt: skip
         else:
             means, r_safe, metric = np.empty((n_steps, 0, 2)), np.empty((n_steps, 0)), None
         return PlanningProblem(

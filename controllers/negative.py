@@ -146,22 +146,44 @@ class MissModel:
         """States x (M, 4), P (M, 4, 4) of tracks missed from ``observer`` (2,) (``None``:
         only the arena is used), conditioned on the miss; ``robots`` (K, 2) with the
         observer among them and ``obstacles`` (J, 2) measured this step occlude."""
+        return self.condition_with_view(x, P, observer, robots, obstacles)[:2]
+
+    def condition_with_view(
+        self,
+        x: np.ndarray,
+        P: np.ndarray,
+        observer: np.ndarray | None,
+        robots: np.ndarray | None,
+        obstacles: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`condition`, and (M,) f: the part of each track's predicted mass inside
+        the arena that the sensor could not see (the quadrature's share of nodes)."""
         nodes = quadrature()
         L = np.linalg.cholesky(P[:, :2, :2])
         points = x[:, None, :2] + np.einsum("mij,kj->mki", L, nodes)  # (M, K, 2)
-        discs, radii = self._occluders(observer, robots, obstacles)
+        discs, radii = self.occluders(observer, robots, obstacles)
         box = (np.asarray(self.lower), np.asarray(self.upper))
         like = miss_likelihood(
             points, observer, p_miss=self.p_miss, max_range=self.max_range, discs=discs,
             radii=radii, arena=box,
         )  # fmt: skip
+        inside = like > 0
+        hidden = inside & (like == 1.0) if observer is not None else inside
+        unseen = hidden.sum(axis=1) / np.maximum(inside.sum(axis=1), 1)
         if self.when == "mean" and observer is not None:  # the sensor's view only for these
             in_view = visible(x[:, :2], observer, self.max_range, discs, radii)
             arena_only = miss_likelihood(points, None, p_miss=self.p_miss,
                                          max_range=self.max_range, discs=discs, radii=radii,
                                          arena=box)  # fmt: skip
             like = np.where(in_view[:, None], like, arena_only)
-        return missed_update(x, P, like, nodes)
+        return (*missed_update(x, P, like, nodes), unseen)
+
+    def occluders(
+        self, observer: np.ndarray | None, robots: np.ndarray | None, obstacles: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The discs (K, 2) and radii (K,) that cut the sensor's view from ``observer``:
+        the other ``robots`` and the ``obstacles`` measured (none without occlusion)."""
+        return self._occluders(observer, robots, obstacles)
 
     def _occluders(
         self, observer: np.ndarray | None, robots: np.ndarray | None, obstacles: np.ndarray
