@@ -3,19 +3,19 @@
 A track missed for long becomes a wide Gaussian, "anywhere in the room but where I can
 see", centred across the room: its κ(α)·σ_max disc still covers the robot and the free
 space around it, where the sensor would have seen the obstacle. Pure maths here; the
-belief keeps the history (:meth:`controllers.belief.ObstacleBelief.clear_ball`) and the
-MPC applies :func:`bounded_r_safe`.
+belief keeps the views (:meth:`controllers.belief.ObstacleBelief.views`) and the MPC
+applies :func:`view_bounded`.
 
-The argument. Let B = B(o, ρ) be a ball around the observer o that the sensor saw in
-each of the last m steps (within ``max_range`` and in no occluder's shadow), and let the
-track have been missed in each of them. An obstacle centred deeper than (m − 1)·Δt·v
-inside B (v the obstacle speed cap) was inside B in all m steps, so it was missed m
-times in view: likelihood p^m (p the miss probability), against 1 for an obstacle out
-of view. With f the part of the track's predicted mass the sensor could not see, the
-posterior probability of the deep part of B is at most p^m / f, and m is chosen so that
-p^m <= (1 − α)·f (:func:`misses_needed`). A robot point q at plan step k is then clear
-of the obstacle when |q − o| + r <= ρ − (m − 1 + L + k)·Δt·v (r = R_robot + R_obs +
-b_obs, L the latency), and the disc is cut to avoid that ball.
+The argument. Let the track have been missed in each of the last m steps, and let q be
+a point farther than (m − 1)·Δt·v (v the obstacle speed cap) from every centre the
+obstacle could have had out of view in each of those steps (:func:`hidden_distance`).
+An obstacle near q was then in view in all m steps and missed m times there
+(likelihood p^m, p the miss probability, against 1 out of view). With f the part of
+the track's predicted mass the sensor could not see, the posterior probability of that
+is at most p^m / f, and m is chosen so that p^m <= (1 − α)·f (:func:`misses_needed`).
+A robot point q at plan step k is clear of the obstacle when that distance is at least
+(m − 1 + L + k)·Δt·v + r (r = R_robot + R_obs + b_obs, L the latency), and the disc is
+cut so as to leave every such probe point out (:func:`bounded_r_safe`).
 """
 
 from __future__ import annotations
