@@ -93,6 +93,29 @@ def test_no_neighbour_present_pools_to_zeros(pooling):
     np.testing.assert_array_equal(pooled, np.zeros_like(pooled))
 
 
+def test_the_deepsets_pool_is_the_masked_mean_and_max_of_the_joined_encoding():
+    # the extractor splits the first layer of φ(own, row); here φ runs on the joined
+    # input as written, and the pools are taken over the present rows only
+    net = extractor("deepsets")
+    x = scene_features("random-5r3o", seed=4)
+    own, obstacle_rows, robot_rows = blocks(x)
+    obstacle_rows[0, :, PRESENT] = 0.0  # one robot sees no obstacle at all
+    x = joined(own, obstacle_rows, robot_rows)
+    expected = [net.own(torch.as_tensor(own, dtype=torch.float32)).detach().numpy()]
+    for pool, rows in ((net.obstacles, obstacle_rows), (net.robots, robot_rows)):
+        present = rows[..., PRESENT] > 0.5
+        assert 0 < present.sum() < present.size
+        both = np.concatenate([np.repeat(own[:, None], rows.shape[1], 1), rows], axis=-1)
+        with torch.no_grad():
+            e = pool.encode(torch.as_tensor(both, dtype=torch.float32)).numpy()
+        e = np.where(present[..., None], e, np.nan)
+        seen = present.any(axis=1)[:, None]
+        mean = np.where(seen, np.nanmean(np.where(seen[..., None], e, 0.0), axis=1), 0.0)
+        peak = np.where(seen, np.nanmax(np.where(seen[..., None], e, 0.0), axis=1), 0.0)
+        expected += [mean, peak]
+    np.testing.assert_allclose(out(net, x), np.concatenate(expected, axis=1), atol=1e-5)
+
+
 @pytest.mark.parametrize(("key", "value"), [("nearest_robots", 0), ("nearest_obstacles", -1)])
 def test_fewer_than_one_slot_is_refused_naming_the_value(key, value):
     slots = {"nearest_obstacles": 3, "nearest_robots": 4, key: value}

@@ -28,6 +28,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
+from torch.nn import functional as F
 
 from baselines.ppo.features import NEIGHBOUR, OWN, PRESENT, FeatureConfig
 from riskenv.checks import is_integer
@@ -65,22 +66,24 @@ class NeighbourPool(nn.Module):
     def forward(self, own: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
         """(B, size) pool of ``rows`` (B, K, NEIGHBOUR) seen from ``own`` (B, OWN)."""
         present = rows[..., PRESENT] > 0.5  # (B, K)
+        mask = present[..., None].to(rows.dtype)
         rows = torch.where(present[..., None], rows, torch.zeros_like(rows))
-        joined = torch.cat([own[:, None, :].expand(-1, rows.shape[1], -1), rows], dim=-1)
-        e = self.encode(joined)  # (B, K, width)
-        mask = present[..., None].to(e.dtype)
+        # the first layer on [own, row] split in two: its own part once per robot, not
+        # once per row (the same weights, so checkpoints load unchanged)
+        first, second = self.encode[0], self.encode[2]
+        hidden = F.linear(rows, first.weight[:, OWN:])
+        hidden = torch.relu(hidden + F.linear(own, first.weight[:, :OWN], first.bias)[:, None])
+        e = torch.relu(second(hidden)) * mask  # (B, K, width), absent rows 0
         count = mask.sum(dim=1).clamp(min=1.0)  # (B, 1)
-        mean = (e * mask).sum(dim=1) / count
-        any_present = present.any(dim=1, keepdim=True)  # (B, 1)
+        mean = e.sum(dim=1) / count
         if self.pooling == "deepsets":
-            peak = torch.where(present[..., None], e, torch.full_like(e, -1e9)).amax(dim=1)
-            pooled = torch.cat([mean, torch.where(any_present, peak, torch.zeros_like(peak))], -1)
-        else:
-            score = self.score(torch.cat([e, mean[:, None, :].expand_as(e)], dim=-1))[..., 0]
-            score = torch.where(present, score, torch.full_like(score, -1e9))
-            weight = torch.softmax(score, dim=1) * present.to(e.dtype)  # all absent: 0
-            pooled = (weight[..., None] * self.value(e)).sum(dim=1)
-        return torch.where(any_present, pooled, torch.zeros_like(pooled))
+            # e >= 0 (a ReLU's) and absent rows are 0: the plain max is the max over the
+            # present rows, and both pools are 0 when none is present
+            return torch.cat([mean, e.max(dim=1).values], -1)
+        score = self.score(torch.cat([e, mean[:, None, :].expand_as(e)], dim=-1))[..., 0]
+        score = torch.where(present, score, torch.full_like(score, -1e9))
+        weight = torch.softmax(score, dim=1) * present.to(e.dtype)  # all absent: 0
+        return (weight[..., None] * self.value(e)).sum(dim=1)
 
 
 class NeighbourExtractor(BaseFeaturesExtractor):
