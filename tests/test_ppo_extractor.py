@@ -116,6 +116,31 @@ def test_the_deepsets_pool_is_the_masked_mean_and_max_of_the_joined_encoding():
     np.testing.assert_allclose(out(net, x), np.concatenate(expected, axis=1), atol=1e-5)
 
 
+def test_the_attention_pool_is_the_softmax_over_present_rows_of_the_joined_encoding():
+    # SARL's pool written out: e_i = φ(own, w_i), α_i = ψ(e_i, mean e), softmax over the
+    # present rows only, Σ softmax(α)_i · h(e_i); a robot that sees none pools to 0
+    net = extractor("attention")
+    x = scene_features("random-5r3o", seed=4)
+    own, obstacle_rows, robot_rows = blocks(x)
+    obstacle_rows[0, :, PRESENT] = 0.0
+    x = joined(own, obstacle_rows, robot_rows)
+    expected = [net.own(torch.as_tensor(own, dtype=torch.float32)).detach().numpy()]
+    for pool, rows in ((net.obstacles, obstacle_rows), (net.robots, robot_rows)):
+        present = rows[..., PRESENT] > 0.5
+        both = np.concatenate([np.repeat(own[:, None], rows.shape[1], 1), rows], axis=-1)
+        pooled = np.zeros((len(own), 16), np.float32)
+        for b in range(len(own)):
+            if not present[b].any():
+                continue
+            with torch.no_grad():
+                e = pool.encode(torch.as_tensor(both[b][present[b]], dtype=torch.float32))
+                mean = e.mean(dim=0, keepdim=True).expand_as(e)
+                score = pool.score(torch.cat([e, mean], dim=-1))[:, 0]
+                pooled[b] = (torch.softmax(score, 0)[:, None] * pool.value(e)).sum(0).numpy()
+        expected.append(pooled)
+    np.testing.assert_allclose(out(net, x), np.concatenate(expected, axis=1), atol=1e-5)
+
+
 @pytest.mark.parametrize(("key", "value"), [("nearest_robots", 0), ("nearest_obstacles", -1)])
 def test_fewer_than_one_slot_is_refused_naming_the_value(key, value):
     slots = {"nearest_obstacles": 3, "nearest_robots": 4, key: value}
