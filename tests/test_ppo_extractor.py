@@ -93,21 +93,31 @@ def test_no_neighbour_present_pools_to_zeros(pooling):
     np.testing.assert_array_equal(pooled, np.zeros_like(pooled))
 
 
-def test_the_deepsets_pool_is_the_masked_mean_and_max_of_the_joined_encoding():
-    # the extractor splits the first layer of φ(own, row); here φ runs on the joined
-    # input as written, and the pools are taken over the present rows only
-    net = extractor("deepsets")
-    x = scene_features("random-5r3o", seed=4)
-    own, obstacle_rows, robot_rows = blocks(x)
-    obstacle_rows[0, :, PRESENT] = 0.0  # one robot sees no obstacle at all
+def written_out_case(pooling):
+    """The extractor, a real scene in which robot 0 sees no obstacle, its input, the own
+    embedding, and per neighbour kind its pool, rows, presence and joined [own, row]."""
+    net = extractor(pooling)
+    own, obstacle_rows, robot_rows = blocks(scene_features("random-5r3o", seed=4))
+    obstacle_rows[0, :, PRESENT] = 0.0
     x = joined(own, obstacle_rows, robot_rows)
-    expected = [net.own(torch.as_tensor(own, dtype=torch.float32)).detach().numpy()]
+    own_embedding = net.own(torch.as_tensor(own, dtype=torch.float32)).detach().numpy()
+    kinds = []
     for pool, rows in ((net.obstacles, obstacle_rows), (net.robots, robot_rows)):
         present = rows[..., PRESENT] > 0.5
         assert 0 < present.sum() < present.size
         both = np.concatenate([np.repeat(own[:, None], rows.shape[1], 1), rows], axis=-1)
+        kinds.append((pool, present, torch.as_tensor(both, dtype=torch.float32)))
+    return net, x, own_embedding, kinds
+
+
+def test_the_deepsets_pool_is_the_masked_mean_and_max_of_the_joined_encoding():
+    # the extractor splits the first layer of φ(own, row); here φ runs on the joined
+    # input as written, and the pools are taken over the present rows only
+    net, x, own_embedding, kinds = written_out_case("deepsets")
+    expected = [own_embedding]
+    for pool, present, both in kinds:
         with torch.no_grad():
-            e = pool.encode(torch.as_tensor(both, dtype=torch.float32)).numpy()
+            e = pool.encode(both).numpy()
         e = np.where(present[..., None], e, np.nan)
         seen = present.any(axis=1)[:, None]
         mean = np.where(seen, np.nanmean(np.where(seen[..., None], e, 0.0), axis=1), 0.0)
@@ -119,21 +129,13 @@ def test_the_deepsets_pool_is_the_masked_mean_and_max_of_the_joined_encoding():
 def test_the_attention_pool_is_the_softmax_over_present_rows_of_the_joined_encoding():
     # SARL's pool written out: e_i = φ(own, w_i), α_i = ψ(e_i, mean e), softmax over the
     # present rows only, Σ softmax(α)_i · h(e_i); a robot that sees none pools to 0
-    net = extractor("attention")
-    x = scene_features("random-5r3o", seed=4)
-    own, obstacle_rows, robot_rows = blocks(x)
-    obstacle_rows[0, :, PRESENT] = 0.0
-    x = joined(own, obstacle_rows, robot_rows)
-    expected = [net.own(torch.as_tensor(own, dtype=torch.float32)).detach().numpy()]
-    for pool, rows in ((net.obstacles, obstacle_rows), (net.robots, robot_rows)):
-        present = rows[..., PRESENT] > 0.5
-        both = np.concatenate([np.repeat(own[:, None], rows.shape[1], 1), rows], axis=-1)
-        pooled = np.zeros((len(own), 16), np.float32)
-        for b in range(len(own)):
-            if not present[b].any():
-                continue
+    net, x, own_embedding, kinds = written_out_case("attention")
+    expected = [own_embedding]
+    for pool, present, both in kinds:
+        pooled = np.zeros((len(x), pool.size), np.float32)
+        for b in np.flatnonzero(present.any(axis=1)):
             with torch.no_grad():
-                e = pool.encode(torch.as_tensor(both[b][present[b]], dtype=torch.float32))
+                e = pool.encode(both[b][present[b]])
                 mean = e.mean(dim=0, keepdim=True).expand_as(e)
                 score = pool.score(torch.cat([e, mean], dim=-1))[:, 0]
                 pooled[b] = (torch.softmax(score, 0)[:, None] * pool.value(e)).sum(0).numpy()

@@ -82,7 +82,7 @@ class NeighbourPool(nn.Module):
             return torch.cat([mean, e.max(dim=1).values], -1)
         score = self.score(torch.cat([e, mean[:, None, :].expand_as(e)], dim=-1))[..., 0]
         score = torch.where(present, score, torch.full_like(score, -1e9))
-        weight = torch.softmax(score, dim=1) * present.to(e.dtype)  # all absent: 0
+        weight = torch.softmax(score, dim=1) * mask[..., 0]  # all absent: 0
         return (weight[..., None] * self.value(e)).sum(dim=1)
 
 
