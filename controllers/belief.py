@@ -20,7 +20,7 @@ from scipy.stats import chi2
 from controllers import kalman as batch
 from controllers.belief_config import KALMANS, MODELS, BeliefConfig, KnownWorld, belief_config
 from controllers.measurement import MeasurementModel, ObserverHistory
-from controllers.motion import constant_velocity_model, reflected_step
+from controllers.motion import constant_velocity_model, pushed_apart, reflected_step
 from controllers.negative import MissModel
 from riskenv import Scenario
 from riskenv.checks import is_integer, is_number
@@ -69,6 +69,11 @@ class ObstacleBelief:
             time update; ``None``: never.
         misses: with ``world``, how a step without a measurement conditions a track
             (:class:`controllers.negative.MissModel`); ``None``: prediction only.
+        contact_radii: with ``world``, (R_obs, R_robot): every time update pushes
+            overlapping means apart and off the robots given to :meth:`update` (where
+            they were when the measurements were taken), every prediction over the
+            horizon pushes the tracks apart only (:func:`controllers.motion.pushed_apart`);
+            ``None``: no contacts.
     """
 
     def __init__(
@@ -87,6 +92,7 @@ class ObstacleBelief:
         sensor: SensorConfig | None = None,
         contact_distance: float | None = None,
         misses: MissModel | None = None,
+        contact_radii: tuple[float, float] | None = None,
     ) -> None:
         if not (is_integer(n_obstacles) and n_obstacles >= 0):
             raise ValueError(f"n_obstacles must be an integer >= 0, got {n_obstacles!r}")
@@ -124,7 +130,9 @@ class ObstacleBelief:
         self.R = self.sigma_meas**2 * np.eye(2)
         self.kalman = kalman
         self.contact_distance = contact_distance
+        self.contact_radii = None if world is None else contact_radii
         self._robots: np.ndarray | None = None
+        self._robots_then: np.ndarray | None = None
         self.manoeuvres = 0  # steps redone with the manoeuvre noise, since construction
         self.reset()
 
@@ -167,6 +175,9 @@ class ObstacleBelief:
             misses=None
             if cv or config.negative_information == "off"
             else MissModel.from_scenario(scenario, config.miss_floor, config.negative_information),
+            contact_radii=(scenario.obstacle_radius, scenario.robot_radius)
+            if config.contacts == "push"
+            else None,
         )
 
     @property
@@ -210,6 +221,7 @@ class ObstacleBelief:
         origin = self._observers.push(observer)
         self._robots = None if robots is None else np.asarray(robots, dtype=float).reshape(-1, 2)
         robots_then = self._robot_history.push(self._robots)
+        self._robots_then = robots_then  # where the robots were when z was taken
         self._initialised = True
         if self.kalman == "batched":
             self._batched_update(z, seen, origin)
@@ -294,11 +306,33 @@ class ObstacleBelief:
         near = (gaps < self.contact_distance).any(axis=1)
         return np.where(near, self._manoeuvre_q, self.velocity_noise)
 
-    def _prior(self, x: np.ndarray, P: np.ndarray, q_vel: float) -> tuple[np.ndarray, np.ndarray]:
-        """One time update of (K, 4) means and (K, 4, 4) covariances."""
+    def _prior(
+        self,
+        x: np.ndarray,
+        P: np.ndarray,
+        q_vel: float | np.ndarray,
+        robots: np.ndarray | None = None,
+        fixed: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One time update of (K, 4) means and (K, 4, 4) covariances; with contacts, the
+        means pushed apart, off ``robots`` (K', 2) and off ``fixed`` (other tracks'
+        positions, held where they are): :func:`controllers.motion.pushed_apart`."""
         if self.world is None:
             return batch.predict(x, P, self.F, self.Q)
-        return self._step(x, P, q_vel)
+        x, P = self._step(x, P, q_vel)
+        if self.contact_radii is not None:
+            radius, robot_radius = self.contact_radii
+            x[:, :2] = pushed_apart(
+                x[:, :2], robots, radius=radius, robot_radius=robot_radius, fixed=fixed
+            )
+        return x, P
+
+    def _widened(
+        self, x: np.ndarray, P: np.ndarray, others: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """A manoeuvre's time update (velocity noise raised by ``manoeuvre_noise``) of
+        some tracks; with contacts, pushed off the robots and the ``others`` tracks' priors."""
+        return self._prior(x, P, self._manoeuvre_q, self._robots_then, others)
 
     def _batched_update(self, z: np.ndarray, seen: np.ndarray, origin: np.ndarray | None) -> None:
         """The time update of every track, the measurement update of the measured ones
@@ -309,7 +343,8 @@ class ObstacleBelief:
             return
         if tracked.any():
             x, P = self._x[tracked], self._P[tracked]
-            self._x[tracked], self._P[tracked] = self._prior(x, P, self._q(x))
+            prior = self._prior(x, P, self._q(x), self._robots_then)
+            self._x[tracked], self._P[tracked] = prior
             fuse = seen[tracked]
             if fuse.any():
                 idx = np.flatnonzero(tracked)[fuse]
@@ -318,7 +353,9 @@ class ObstacleBelief:
                 redo = nis > self.nis_limit  # manoeuvres: redone, widened
                 if redo.any():
                     self.manoeuvres += int(redo.sum())
-                    prior = self._step(x[fuse][redo], P[fuse][redo], self._manoeuvre_q)
+                    kept = np.flatnonzero(fuse)[redo]
+                    others = np.delete(prior[0][:, :2], kept, axis=0)
+                    prior = self._widened(x[fuse][redo], P[fuse][redo], others)
                     x_post[redo], P_post[redo], _ = batch.update(*prior, z[idx][redo], H, R[redo])
                 self._x[idx], self._P[idx] = x_post, P_post
         new = seen & ~tracked
@@ -329,13 +366,13 @@ class ObstacleBelief:
         self, x: np.ndarray, P: np.ndarray, z: np.ndarray, origin: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Time and measurement update of tracks (K, 4) that are all measured."""
-        prior = self._prior(x, P, self._q(x))
+        prior = self._prior(x, P, self._q(x), self._robots_then)
         R = self.sensing.covariances(prior[0][:, :2], origin)
         x_post, P_post, nis = batch.update(*prior, z, self.H, R)
         redo = nis > self.nis_limit  # manoeuvres: redone, widened
         if redo.any():
             self.manoeuvres += int(redo.sum())
-            widened = self._step(x[redo], P[redo], self._manoeuvre_q)
+            widened = self._widened(x[redo], P[redo], prior[0][~redo, :2])
             x_post[redo], P_post[redo], _ = batch.update(*widened, z[redo], self.H, R[redo])
         return x_post, P_post
 
@@ -352,7 +389,7 @@ class ObstacleBelief:
         if self.world is not None and self._tracked.any():  # every track's prior at once
             prior = np.full_like(x, np.nan), np.full_like(P, np.nan)
             t = self._tracked
-            prior[0][t], prior[1][t] = self._step(x[t], P[t], self._q(x[t]))
+            prior[0][t], prior[1][t] = self._prior(x[t], P[t], self._q(x[t]), self._robots_then)
         for j in range(self.n_obstacles):
             kf = self._filters[j]
             if kf is None:
@@ -369,7 +406,8 @@ class ObstacleBelief:
             kf.update(z[j].reshape(2, 1), R=R)
             if self.world is not None and kf.mahalanobis**2 > self.nis_limit:
                 self.manoeuvres += 1  # a manoeuvre: redo it, widened
-                xm, Pm = self._step(x[j : j + 1], P[j : j + 1], self._manoeuvre_q)
+                others = np.delete(prior[0][:, :2], j, axis=0)  # NaN rows push nothing
+                xm, Pm = self._widened(x[j : j + 1], P[j : j + 1], others)
                 kf.x, kf.P = xm[0].reshape(4, 1), Pm[0]
                 kf.update(z[j].reshape(2, 1), R=R)
 
@@ -432,7 +470,7 @@ class ObstacleBelief:
         if not self.latency:
             return x.copy(), P.copy()
         for _ in range(self.latency):
-            x, P = self._prior(x, P, self.velocity_noise)
+            x, P = self._prior(x, P, self.velocity_noise, self._robots)
         return x, P
 
     @property
@@ -471,7 +509,8 @@ class ObstacleBelief:
         if not (is_integer(horizon) and horizon >= 1):
             raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
         x, P = self._now()
-        if self.world is not None and self.kalman == "batched":
+        compiled = self.world is not None and self.kalman == "batched"
+        if compiled and self.contact_radii is None:
             w = self.world
             return batch.reflected_predict(
                 x, P, horizon, dt=self.dt, q_vel=self.velocity_noise, q_pos=self.position_noise,
@@ -479,7 +518,7 @@ class ObstacleBelief:
             )  # fmt: skip
         means = np.empty((horizon, self.n_obstacles, 2))
         covs = np.empty((horizon, self.n_obstacles, 2, 2))
-        for i in range(horizon):
+        for i in range(horizon):  # with contacts: the tracks push each other, no robots
             x, P = self._prior(x, P, self.velocity_noise)
             means[i], covs[i] = x[:, :2], P[:, :2, :2]
         return means, covs

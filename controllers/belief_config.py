@@ -17,6 +17,8 @@ MODELS = ("reflect", "cv")
 ``"cv"`` is the paper's plain constant-velocity filter (§3.3)."""
 MISSES = ("always", "mean", "off")
 """How a missed track is conditioned (:attr:`BeliefConfig.negative_information`)."""
+CONTACTS = ("ignore", "push")
+"""How the ``"reflect"`` belief treats contacts (:attr:`BeliefConfig.contacts`)."""
 KALMANS = ("batched", "filterpy")
 """How the belief runs its M filters: ``"batched"``, one numpy/numba step over all of
 them (:mod:`controllers.kalman`); ``"filterpy"``, a ``KalmanFilter`` each (the
@@ -62,6 +64,13 @@ class BeliefConfig:
             the arena, 0 outside, and moment-matched; ``"mean"``: the sensor's view
             counts only when the track's mean lies in it (the arena always);
             ``"off"``: prediction only.
+        contacts: for ``"reflect"``, one of ``CONTACTS``: ``"ignore"`` (default: the
+            motion model knows no contact) or ``"push"``: every time update resolves
+            overlaps of the predicted means with each other and with the robots as the
+            physics does, every prediction over the horizon those of the means with
+            each other (:func:`controllers.motion.pushed_apart`): a contact blocks an
+            obstacle's displacement and leaves its velocity, so the filter no longer
+            reads a contact as a change of velocity.
         miss_floor: the least likelihood of a miss the belief gives a point it deems
             visible (in ``[0, 1]``): it judges occlusion from its own estimates of the
             other obstacles, so a point it deems visible may not be.
@@ -77,6 +86,7 @@ class BeliefConfig:
     contact_margin: float | None = None
     negative_information: str = "always"
     miss_floor: float = 0.05
+    contacts: str = "ignore"
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -86,11 +96,20 @@ class BeliefConfig:
                 f"BeliefConfig negative_information must be one of {MISSES}, got "
                 f"{self.negative_information!r}"
             )
+        if self.contacts not in CONTACTS:
+            raise ValueError(
+                f"BeliefConfig contacts must be one of {CONTACTS}, got {self.contacts!r}"
+            )
+        if self.contacts == "push" and self.model == "cv":
+            raise ValueError(
+                "BeliefConfig contacts='push' needs model='reflect' (the paper's cv filter "
+                "knows no walls and no contacts), got model='cv'"
+            )
         if self.kalman not in KALMANS:
             raise ValueError(f"BeliefConfig kalman must be one of {KALMANS}, got {self.kalman!r}")
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("model", "kalman", "negative_information") or value is None:
+            if f.name in ("model", "kalman", "negative_information", "contacts") or value is None:
                 continue
             if not _non_negative(value):
                 raise ValueError(f"BeliefConfig {f.name} must be a number >= 0, got {value!r}")

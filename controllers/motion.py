@@ -17,6 +17,8 @@ away from the wall, as the obstacle does. Pure, vectorised over obstacles.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.special import ndtr
 
@@ -64,6 +66,49 @@ def cap_speed(x: np.ndarray, max_speed: float) -> np.ndarray:
     scale = np.where(speed > max_speed, max_speed / np.maximum(speed, 1e-300), 1.0)
     out = x.copy()
     out[:, 2:] *= scale[:, None]
+    return out
+
+
+def pushed_apart(
+    positions: np.ndarray,
+    robots: np.ndarray | None,
+    *,
+    radius: float,
+    robot_radius: float,
+    fixed: np.ndarray | None = None,
+) -> np.ndarray:
+    """Position means (M, 2) with every overlap resolved as the physics resolves it.
+
+    An obstacle is driven by its velocity through a joint of finite force, so a contact
+    wins: it blocks the disc's displacement along the line of centres and leaves its
+    commanded velocity as it was (:mod:`riskenv.sim.world`). So two means closer than
+    2·R_obs each move back by half the overlap (equal masses, equal forces), each pair
+    once in index order; a mean closer than 2·R_obs to one of ``fixed`` (other
+    obstacles' means, held where they are) moves back by half that overlap; last, a
+    mean that overlaps a robot (K, 2; known exactly, and immovable for an obstacle)
+    moves out along the line of centres to R_obs + R_robot, so no mean is left inside a
+    robot. NaN rows (no track) are left as they are and push nothing.
+    """
+    out = np.array(positions, dtype=float)
+    contact = 2.0 * radius
+    for j in range(len(out)):
+        for k in range(j + 1, len(out)):
+            g = out[j] - out[k]
+            d = math.hypot(g[0], g[1])
+            if 0 < d < contact:  # NaN compares False
+                shift = 0.5 * (contact - d) / d * g
+                out[j] += shift
+                out[k] -= shift
+    for others, reach, share in ((fixed, contact, 0.5), (robots, radius + robot_radius, 1.0)):
+        if others is None or not len(others):
+            continue
+        others = np.asarray(others, dtype=float)
+        for j in range(len(out)):
+            for c in others:
+                g = out[j] - c
+                d = math.hypot(g[0], g[1])
+                if 0 < d < reach:
+                    out[j] += share * (reach - d) / d * g
     return out
 
 

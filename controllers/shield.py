@@ -4,18 +4,26 @@
 its commands, then passes them robot by robot (in index order, as the MPC plans)
 through :class:`controllers.safety.TeamCheck`, the check the ``mpc`` policy's safety
 filter uses (:mod:`controllers.safety` has the induction that makes it hard): a
-command that passes is returned unchanged; one that fails is replaced by the largest
-of its scaled copies (``SafetyConfig.scales``) that passes, else by stopping, which
-the induction makes always admissible. Without a cost to rank candidates (the MPC's
-escalation re-solves and compares costs), the shield keeps as much of the policy's
-command as it can.
+command that passes is returned unchanged; without the obstacle look-ahead, one that
+fails is replaced by the largest of its scaled copies (``SafetyConfig.scales``) that
+passes, else by stopping, which the induction makes always admissible. Without a cost
+to rank candidates (the MPC's escalation re-solves and compares costs), the shield
+keeps as much of the policy's command as it can.
 
-The check covers robot–robot contact and walls, not obstacles (as the MPC's: its
-obstacle terms are the risk-bounded cost's job). ``ShieldedPolicy`` (by path
-``controllers.shield:ShieldedPolicy``, option ``policy=NAME``) builds any registered
-policy and shields it, so ``--policy controllers.shield:ShieldedPolicy --option
-policy=rvo`` runs a shielded ORCA through the harness; ``ppo`` takes
-``shield=true`` itself.
+The hard check covers robot–robot contact and walls. Obstacles, known only through a
+belief, are kept off by a look-ahead (:mod:`controllers.obstacle_check`, on by
+default): each robot keeps the ``mpc`` policy's belief of the obstacles, and a command
+whose held path comes within R_robot + R_obs + ``margin`` of a predicted mean fails
+too. With the look-ahead on, a command that fails either check is replaced by the
+candidate nearest to it (scaled copies, stopping, escape headings) that passes both;
+with no such candidate, by the one that passes the hard check and keeps clearest of
+the obstacles. (So with the look-ahead on, a command that fails only the hard check may
+become an escape heading rather than a scaled copy, also where there are no obstacles.)
+
+``ShieldedPolicy`` (by path ``controllers.shield:ShieldedPolicy``, option
+``policy=NAME``) builds any registered policy and shields it, so ``--policy
+controllers.shield:ShieldedPolicy --option policy=rvo`` runs a shielded ORCA through
+the harness; ``ppo`` takes ``shield=true`` itself.
 """
 
 from __future__ import annotations
@@ -26,14 +34,22 @@ from typing import Any
 
 import numpy as np
 
+from controllers.belief import ObstacleBelief
+from controllers.obstacle_check import (
+    ObstacleCheckConfig,
+    escape_commands,
+    held_path,
+    path_clearance,
+)
 from controllers.safety import TOLERANCE, SafetyConfig, SafetyGuard
 from riskenv.checks import from_fields
 from riskenv.envs import registry
 from riskenv.policy import statistics as policy_statistics
 
-SHIELD_RESOLUTIONS = ("scaled", "stop", "unresolved")
-"""How a shield intervention ended: a scaled copy of the command, stopping, or
-``unresolved`` (nothing passed, the least unsafe applied; the induction rules it out)."""
+SHIELD_RESOLUTIONS = ("scaled", "stop", "escape", "unresolved")
+"""How a shield intervention ended: a scaled copy of the command, stopping, an escape
+heading (with the obstacle look-ahead), or ``unresolved`` (nothing passed the hard check,
+the least unsafe applied; the induction rules it out)."""
 
 
 def _index(agent: str) -> int:
@@ -47,25 +63,43 @@ class CommandShield:
         config: the check's margins and the scales tried (``SafetyConfig``; its
             ``continuation`` is unused: there is no re-solve); ``enabled=False`` passes
             every command through unchecked.
+        obstacles: the obstacle look-ahead's settings (``ObstacleCheckConfig``; default
+            on); ``enabled=False`` checks robots and walls only.
 
     :meth:`reset` at the start of an episode, :meth:`filter` once per control cycle.
     """
 
-    def __init__(self, config: SafetyConfig | None = None) -> None:
+    def __init__(
+        self, config: SafetyConfig | None = None, obstacles: ObstacleCheckConfig | None = None
+    ) -> None:
         config = SafetyConfig() if config is None else config
         if not isinstance(config, SafetyConfig):
             raise ValueError(f"shield config must be a SafetyConfig, got {config!r}")
-        self.config = config
+        obstacles = ObstacleCheckConfig() if obstacles is None else obstacles
+        if not isinstance(obstacles, ObstacleCheckConfig):
+            raise ValueError(f"shield obstacles must be an ObstacleCheckConfig, got {obstacles!r}")
+        self.config, self.obstacles = config, obstacles
         self._guard: SafetyGuard | None = None
+        self._beliefs: dict[int, ObstacleBelief] = {}
         self.events: list[tuple[int, int, str]] = []  # (cycle, robot, resolution)
         self._cycle = -1
 
     def reset(self, env: Any) -> None:
         """Prepare the check for a new episode of ``env``."""
         unwrapped = env.unwrapped
-        self._guard = SafetyGuard(self.config, unwrapped.scenario)
+        scenario = unwrapped.scenario
+        self._guard = SafetyGuard(self.config, scenario)
         self._layout = unwrapped.observation_layout
-        self._v_max = float(unwrapped.scenario.v_max)
+        self._scenario = scenario
+        self._v_max = float(scenario.v_max)
+        self._dt = float(scenario.dt)
+        inset = float(scenario.robot_radius) + self.config.wall_margin
+        self._box = (np.full(2, inset), np.asarray(scenario.workspace, dtype=float) - inset)
+        self._distance = (
+            float(scenario.robot_radius) + float(scenario.obstacle_radius) + self.obstacles.margin
+        )
+        self._escapes = escape_commands(self._v_max, self.obstacles.headings)
+        self._beliefs = {}
         self.events, self._cycle = [], -1
 
     def filter(
@@ -84,12 +118,38 @@ class CommandShield:
         for agent in order:
             i = _index(agent)
             applied = self._as_applied(out[agent])
-            if not team.safe(i, applied):
-                applied, name = self._replacement(i, applied)
-                self.events.append((self._cycle, i, name))
-                out[agent] = applied.astype(np.float32)
+            rate = self._rating(i, observations[agent])
+            if not (team.safe(i, applied) and rate(applied) >= 0):
+                replaced, name = self._replacement(i, applied, rate)
+                if name != "command":
+                    self.events.append((self._cycle, i, name))
+                    out[agent] = replaced.astype(np.float32)
+                    applied = replaced
             team.commit(i, applied)
         return out
+
+    def _rating(self, i: int, observation: np.ndarray):
+        """The obstacle clearance (m) of a command of robot i from its belief, updated
+        with this observation's measurements (always 0 without the look-ahead)."""
+        if not self.obstacles.enabled or self._scenario.n_obstacles == 0:
+            return lambda command: 0.0
+        seen = self._layout.decode(np.asarray(observation, dtype=float))
+        belief = self._beliefs.get(i)
+        if belief is None:
+            belief = ObstacleBelief.from_scenario(self._scenario, self.obstacles.belief)
+            self._beliefs[i] = belief
+        robots = np.vstack([seen.position[None], seen.other_positions])
+        belief.update(seen.obstacle_measurements, seen.measured, seen.position, robots)
+        if not belief.tracked.any():
+            return lambda command: 0.0
+        means, _ = belief.predict(self.obstacles.horizon)
+        k, lower, upper = self.obstacles.horizon, *self._box
+
+        def rate(command: np.ndarray) -> float:
+            path = held_path(seen.position, command, self._dt, k, lower, upper)
+            return float(path_clearance(path, means, self._distance))
+
+        return rate
 
     def _as_applied(self, command: Any) -> np.ndarray:
         """The command as the environment applies it: float32, clipped into the box."""
@@ -106,17 +166,32 @@ class CommandShield:
         self._guard.begin(positions, velocities, live)
         self._cycle += 1
 
-    def _replacement(self, i: int, command: np.ndarray) -> tuple[np.ndarray, str]:
-        """The largest scaled copy of ``command`` that passes, else stopping."""
+    def _replacement(self, i: int, command: np.ndarray, rate) -> tuple[np.ndarray, str]:
+        """Without the look-ahead: the largest scaled copy of ``command`` that passes,
+        else stopping. With it: of the candidates that pass the hard check, the nearest
+        to ``command`` that keeps clear of the obstacles (of equally near ones the
+        clearest), else the clearest (``command`` itself when it is that one)."""
         team = self._guard.team
         candidates = [("scaled", s * command) for s in sorted(self.config.scales, reverse=True)]
         candidates.append(("stop", np.zeros(2)))
+        if self.obstacles.enabled:
+            candidates.insert(0, ("command", command))
+            candidates += [("escape", e) for e in self._escapes]
         rounded = [c.astype(np.float32).astype(float) for _, c in candidates]
         slack = [min(team.slack(i, c)) for c in rounded]
-        for (name, _), c, worst in zip(candidates, rounded, slack, strict=True):
-            if worst >= -TOLERANCE:
-                return c, name
-        return rounded[int(np.argmax(slack))], "unresolved"
+        safe = [k for k, worst in enumerate(slack) if worst >= -TOLERANCE]
+        if not safe:
+            return rounded[int(np.argmax(slack))], "unresolved"
+        if not self.obstacles.enabled:
+            return rounded[safe[0]], candidates[safe[0]][0]
+        clearance = {k: rate(rounded[k]) for k in safe}
+        clear = [k for k in safe if clearance[k] >= 0]
+        if clear:
+            near = lambda k: (float(np.sum((rounded[k] - command) ** 2)), -clearance[k])  # noqa: E731
+            best = min(clear, key=near)  # the nearest; of equally near ones, the clearest
+        else:
+            best = max(safe, key=lambda k: clearance[k])
+        return rounded[best], candidates[best][0]
 
     def statistics(self) -> dict[str, Any]:
         """``shield_interventions`` (robots and cycles whose command failed the check),
@@ -139,13 +214,18 @@ class Shield:
     obstacle predictions reach the harness as before.
     """
 
-    def __init__(self, policy: Any, config: SafetyConfig | None = None) -> None:
+    def __init__(
+        self,
+        policy: Any,
+        config: SafetyConfig | None = None,
+        obstacles: ObstacleCheckConfig | None = None,
+    ) -> None:
         missing = [m for m in ("reset", "act") if not callable(getattr(policy, m, None))]
         if missing:
             raise ValueError(
                 f"Shield wraps a policy, got {policy!r} without {' or '.join(missing)}"
             )
-        self.policy, self.shield = policy, CommandShield(config)
+        self.policy, self.shield = policy, CommandShield(config, obstacles)
 
     def __getattr__(self, name: str) -> Any:
         if name in ("policy", "shield"):  # not set yet (e.g. while unpickling)
@@ -171,13 +251,16 @@ class Shield:
 
 class ShieldedPolicy(Shield):
     """The registered (or ``module:Class``) policy ``policy`` built with ``options``,
-    shielded; ``safety`` the check's settings (a ``SafetyConfig`` or its fields).
-    ``alpha`` from the harness is passed on only to a policy that takes it."""
+    shielded; ``safety`` the hard check's settings (a ``SafetyConfig`` or its fields),
+    ``obstacles`` the look-ahead's (an ``ObstacleCheckConfig`` or its fields, e.g.
+    ``--option 'obstacles={enabled=false}'``). ``alpha`` from the harness is passed on
+    only to a policy that takes it."""
 
     def __init__(
         self,
         policy: str,
         safety: SafetyConfig | Mapping[str, Any] | None = None,
+        obstacles: ObstacleCheckConfig | Mapping[str, Any] | None = None,
         **options: Any,
     ) -> None:
         if not isinstance(policy, str) or policy.endswith("ShieldedPolicy"):
@@ -189,7 +272,12 @@ class ShieldedPolicy(Shield):
             if isinstance(safety, Mapping)
             else safety
         )
-        super().__init__(registry.make(policy, **options), config)
+        look = (
+            from_fields(obstacles, ObstacleCheckConfig, "shield obstacles")
+            if isinstance(obstacles, Mapping)
+            else obstacles
+        )
+        super().__init__(registry.make(policy, **options), config, look)
 
     @classmethod
     def accepts_option(cls, option: str, options: Mapping[str, Any]) -> bool | None:

@@ -8,8 +8,12 @@ other controllers do through the harness. Commands are the network's mean
 generator seeded by ``reset(env, seed)``; either way clipped into the action box, as
 stable-baselines3's ``predict`` does (and again after the rotation to world axes).
 With ``shield=True`` every command then passes the hard check of the ``mpc`` policy
-(:class:`controllers.shield.Shield`): unchanged if it passes, scaled down or stopped
-if it would bring two robots into contact or a robot past a wall.
+(:class:`controllers.shield.Shield`), which fails a command that would bring two
+robots into contact or a robot past a wall, and, unless ``shield_obstacles=False``, the
+obstacle look-ahead on the ``mpc`` policy's belief (:mod:`controllers.obstacle_check`),
+which fails one that runs into an obstacle's predicted path. A command that passes is
+unchanged; one that fails is replaced by the nearest candidate that passes (scaled
+down, stopped or turned; without the look-ahead: scaled down or stopped).
 
 Building a ``PPOPolicy`` sets torch to one intra-op thread for the process
 (``torch.set_num_threads(1)``, as training does): the network is a few small layers
@@ -30,6 +34,7 @@ import torch
 
 from baselines.ppo import checkpoint as checkpoints
 from baselines.ppo.features import FeatureEncoder
+from controllers.obstacle_check import ObstacleCheckConfig
 from controllers.shield import CommandShield
 from riskenv import RiskNavEnv
 
@@ -43,21 +48,28 @@ class PPOPolicy:
         deterministic: act with the mean of the policy's Gaussian (default) or sample it.
         shield: pass every command through :class:`controllers.shield.Shield` (the
             hard check of :mod:`controllers.safety`, default settings).
+        shield_obstacles: with ``shield``, also the obstacle look-ahead
+            (:mod:`controllers.obstacle_check`, default settings); ``False``: robots and
+            walls only.
     """
 
-    OPTIONS = ("checkpoint", "deterministic", "shield")
+    OPTIONS = ("checkpoint", "deterministic", "shield", "shield_obstacles")
 
     def __init__(
         self,
         checkpoint: str | os.PathLike[str] | None = None,
         deterministic: bool = True,
         shield: bool = False,
+        shield_obstacles: bool = True,
     ) -> None:
         if not isinstance(deterministic, bool):
             raise ValueError(f"deterministic must be True or False, got {deterministic!r}")
         if not isinstance(shield, bool):
             raise ValueError(f"shield must be True or False, got {shield!r}")
-        self._shield = CommandShield() if shield else None
+        if not isinstance(shield_obstacles, bool):
+            raise ValueError(f"shield_obstacles must be True or False, got {shield_obstacles!r}")
+        look = ObstacleCheckConfig(enabled=shield_obstacles)
+        self._shield = CommandShield(obstacles=look) if shield else None
         torch.set_num_threads(1)  # the module doc says why
         path = checkpoints.shipped() if checkpoint is None else checkpoint
         self.checkpoint = checkpoints.load_shared(path)
