@@ -14,7 +14,10 @@ obstacle j, step k) is put in one class by the truth around it:
 
 Prints the share of true positions inside the α-ellipse per class, for α = 0.90, 0.95
 and 0.99, with the sample counts. A calibrated belief covers α in every class; a class
-below it names what the motion model gets wrong.
+below it names what the motion model gets wrong. Then the standard deviation per axis
+of the true velocity's change per step (from the true positions) away from every event
+(none of the above, and no speed clamp, in the step or the two around it): the motion
+model's velocity noise, if the truth away from events is what the model says.
 
     python benchmarks/coverage_by_event.py --set 'obstacle_speed=[0.8, 1.2]' \
         --set obstacle_max_speed=1.2 --belief '{"contacts": "push"}'
@@ -56,10 +59,21 @@ def _events(
     return reflect, obstacle, robot
 
 
+def free_changes(record: dict[str, np.ndarray], kinds: tuple, dt: float) -> np.ndarray:
+    """(K, 2) true velocity changes per step (m/s) with no event in the step or the two
+    around it."""
+    events = kinds[0] | kinds[1] | kinds[2] | (record["manoeuvres"] > 0)
+    v = np.diff(record["obstacles"], axis=0) / dt
+    change = np.diff(v, axis=0)  # from positions t … t + 2
+    calm = ~(events[:-2] | events[1:-1] | events[2:])
+    return change[calm]
+
+
 def samples(
     scenario: str, seed: int, steps: int, warm_up: int, belief: dict, fields: dict
-) -> list[tuple[int, float]]:
-    """(class index, normalised ellipse radius) of every prediction of one episode."""
+) -> tuple[list[tuple[int, float]], np.ndarray]:
+    """(class index, normalised ellipse radius) of every prediction of one episode, and
+    its true velocity changes away from events (:func:`free_changes`)."""
     env = riskenv.parallel_env(scenario, max_steps=steps + HORIZON + 1, **fields)
     obs, _ = env.reset(seed=seed)
     sc, layout = env.unwrapped.scenario, env.unwrapped.observation_layout
@@ -97,7 +111,7 @@ def samples(
                 else:
                     c = 0
                 out.append((c, maha[k, j]))
-    return out
+    return out, free_changes(record, kinds, sc.dt)
 
 
 def main() -> None:
@@ -113,11 +127,13 @@ def main() -> None:
     fields = {}
     for item in args.set:
         fields.update(tomllib.loads(item.replace("=", " = ", 1)))
-    rows = []
+    rows, changes = [], []
     for seed in range(args.seeds[0], args.seeds[1] + 1):
-        rows += samples(
+        got, free = samples(
             args.scenario, seed, args.steps, args.warm_up, json.loads(args.belief), fields
         )
+        rows += got
+        changes.append(free)
     kind = np.array([c for c, _ in rows])
     maha = np.array([m for _, m in rows])
     print("| class | samples | " + " | ".join(f"α = {a:.2f}" for a in ALPHAS) + " |")
@@ -128,6 +144,10 @@ def main() -> None:
             continue
         cells = [f"{np.mean(maha[pick] <= radius(a)):.3f}" for a in ALPHAS]
         print(f"| {name} | {int(pick.sum())} | " + " | ".join(cells) + " |")
+    free = np.concatenate(changes)
+    sd = free.std(axis=0)
+    print(f"\ntrue velocity change per step away from events: std {sd[0]:.4f} / {sd[1]:.4f}"
+          f" m/s (x / y), {len(free)} steps")  # fmt: skip
 
 
 if __name__ == "__main__":
