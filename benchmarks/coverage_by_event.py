@@ -27,13 +27,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import tomllib
 
 import numpy as np
 
 import riskenv
 from controllers.belief import ObstacleBelief, belief_config
 from riskenv.calibrate.coverage import normalised_radii, radius
+from riskenv.evaluate.arguments import scenario_settings, setting_arg
 from riskenv.sim.obstacles import REFLECTION
 
 ALPHAS = (0.90, 0.95, 0.99)
@@ -78,10 +78,9 @@ def samples(
     obs, _ = env.reset(seed=seed)
     sc, layout = env.unwrapped.scenario, env.unwrapped.observation_layout
     simulation = env.unwrapped.simulation
-    world = simulation.world
     model = ObstacleBelief.from_scenario(sc, belief_config(belief, "coverage_by_event"))
     zero = {a: np.zeros(2, dtype=np.float32) for a in env.possible_agents}
-    truth, made = [world.obstacle_positions()], []
+    made = []
     for t in range(steps + HORIZON):
         seen = layout.decode(obs["robot_0"])
         team = np.vstack([seen.position[None], seen.other_positions])
@@ -89,10 +88,9 @@ def samples(
         if warm_up <= t < steps:
             made.append((t, *model.predict(HORIZON)))
         obs, *_ = env.step(zero)
-        truth.append(world.obstacle_positions())
-    record = simulation.recorder.trajectory()
+    record = simulation.recorder.trajectory()  # the true positions, (T + 1, M, 2)
     env.close()
-    truth = np.array(truth)
+    truth = record["obstacles"]
     kinds = _events(record, sc.obstacle_radius, sc.robot_radius)
     out = []
     for t, means, covs in made:
@@ -121,12 +119,10 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=150)
     parser.add_argument("--warm-up", type=int, default=30)
     parser.add_argument("--belief", default="{}", help="belief fields as JSON")
-    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                        help="a Scenario field, as TOML (repeatable)")  # fmt: skip
+    parser.add_argument("--set", action="append", type=setting_arg("--set"), metavar="FIELD=VALUE",
+                        help="a Scenario field, as riskenv.evaluate's (repeatable)")  # fmt: skip
     args = parser.parse_args()
-    fields = {}
-    for item in args.set:
-        fields.update(tomllib.loads(item.replace("=", " = ", 1)))
+    fields = scenario_settings(parser, args.set)
     rows, changes = [], []
     for seed in range(args.seeds[0], args.seeds[1] + 1):
         got, free = samples(

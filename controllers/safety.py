@@ -223,6 +223,12 @@ class SafetyGuard:
         self.check_times: list[float] = []  # per robot and cycle without a violation
         self.escalation_times: list[float] = []  # per intervention
 
+    @property
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) corners (m) of the box a robot's centre must stay in: the walls
+        inset by R_robot + ``wall_margin``."""
+        return self._lower, self._upper
+
     def begin(self, positions: np.ndarray, velocities: np.ndarray, live: np.ndarray) -> None:
         """Start a cycle: (n, 2) positions (m), observed mean velocities (m/s), live mask."""
         start = time.perf_counter()

@@ -93,8 +93,6 @@ class CommandShield:
         self._scenario = scenario
         self._v_max = float(scenario.v_max)
         self._dt = float(scenario.dt)
-        inset = float(scenario.robot_radius) + self.config.wall_margin
-        self._box = (np.full(2, inset), np.asarray(scenario.workspace, dtype=float) - inset)
         self._distance = (
             float(scenario.robot_radius) + float(scenario.obstacle_radius) + self.obstacles.margin
         )
@@ -143,7 +141,7 @@ class CommandShield:
         if not belief.tracked.any():
             return lambda command: 0.0
         means, _ = belief.predict(self.obstacles.horizon)
-        k, lower, upper = self.obstacles.horizon, *self._box
+        k, lower, upper = self.obstacles.horizon, *self._guard.box
 
         def rate(command: np.ndarray) -> float:
             path = held_path(seen.position, command, self._dt, k, lower, upper)
