@@ -176,7 +176,7 @@ class ObstacleBelief:
             if cv or config.negative_information == "off"
             else MissModel.from_scenario(scenario, config.miss_floor, config.negative_information),
             contact_radii=(scenario.obstacle_radius, scenario.robot_radius)
-            if config.contacts == "push"
+            if config.contact_model == "push"
             else None,
         )
 

@@ -64,13 +64,14 @@ class BeliefConfig:
             the arena, 0 outside, and moment-matched; ``"mean"``: the sensor's view
             counts only when the track's mean lies in it (the arena always);
             ``"off"``: prediction only.
-        contacts: for ``"reflect"``, one of ``CONTACTS``: ``"ignore"`` (default: the
-            motion model knows no contact) or ``"push"``: every time update resolves
-            overlaps of the predicted means with each other and with the robots as the
-            physics does, every prediction over the horizon those of the means with
-            each other (:func:`controllers.motion.pushed_apart`): a contact blocks an
-            obstacle's displacement and leaves its velocity, so the filter no longer
-            reads a contact as a change of velocity.
+        contacts: for ``"reflect"``, one of ``CONTACTS``: ``"push"``: every time update
+            resolves overlaps of the predicted means with each other and with the robots
+            as the physics does, every prediction over the horizon those of the means
+            with each other (:func:`controllers.motion.pushed_apart`): a contact blocks
+            an obstacle's displacement and leaves its velocity, so the filter no longer
+            reads a contact as a change of velocity; ``"ignore"``: the motion model
+            knows no contact (the default until 2026-12-25); ``None`` (default):
+            ``"push"`` for ``"reflect"``, none for ``"cv"`` (:attr:`contact_model`).
         miss_floor: the least likelihood of a miss the belief gives a point it deems
             visible (in ``[0, 1]``): it judges occlusion from its own estimates of the
             other obstacles, so a point it deems visible may not be.
@@ -86,7 +87,15 @@ class BeliefConfig:
     contact_margin: float | None = None
     negative_information: str = "always"
     miss_floor: float = 0.05
-    contacts: str = "ignore"
+    contacts: str | None = None
+
+    @property
+    def contact_model(self) -> str:
+        """The contact model in force: ``contacts``, or for ``None`` ``"push"`` under
+        ``"reflect"`` and ``"ignore"`` under ``"cv"``."""
+        if self.contacts is not None:
+            return self.contacts
+        return "ignore" if self.model == "cv" else "push"
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -96,7 +105,7 @@ class BeliefConfig:
                 f"BeliefConfig negative_information must be one of {MISSES}, got "
                 f"{self.negative_information!r}"
             )
-        if self.contacts not in CONTACTS:
+        if self.contacts is not None and self.contacts not in CONTACTS:
             raise ValueError(
                 f"BeliefConfig contacts must be one of {CONTACTS}, got {self.contacts!r}"
             )

@@ -112,3 +112,29 @@ def test_an_unknown_contact_model_is_refused_with_the_value():
         BeliefConfig(contacts="bounce")
     with pytest.raises(ValueError, match=r"^BeliefConfig contacts='push' needs model='reflect'"):
         BeliefConfig(model="cv", contacts="push")
+
+
+def test_push_is_the_reflect_default_and_cv_knows_no_contacts():
+    assert BeliefConfig().contacts is None
+    assert BeliefConfig().contact_model == "push"
+    assert BeliefConfig(model="cv").contact_model == "ignore"
+    assert BeliefConfig(contacts="ignore").contact_model == "ignore"
+    scenario = riskenv.scenarios.get("paper-5r4o")
+    assert ObstacleBelief.from_scenario(scenario).contact_radii == (0.35, 0.25)
+    assert (
+        ObstacleBelief.from_scenario(scenario, BeliefConfig(contacts="ignore")).contact_radii
+        is None
+    )
+    assert ObstacleBelief.from_scenario(scenario, BeliefConfig(model="cv")).contact_radii is None
+    # the default belief is the explicit "push" one, step for step
+    default, pushed = head_on(None), head_on("push")
+    np.testing.assert_array_equal(default[0].state, pushed[0].state)
+
+
+def test_the_ppo_features_belief_knows_no_contacts():
+    from baselines.ppo.features import FeatureConfig
+
+    assert FeatureConfig(belief=BeliefConfig()).belief.contacts == "ignore"
+    assert FeatureConfig(belief={"model": "reflect"}).belief.contacts == "ignore"
+    with pytest.raises(ValueError, match=r"features' belief has no contact model .*'push'"):
+        FeatureConfig(belief=BeliefConfig(contacts="push"))

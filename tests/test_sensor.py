@@ -201,11 +201,12 @@ overrides = {sensor = {model = "range_bearing", max_range = 4.0, latency_steps =
 
 def test_the_default_sensor_gives_the_recorded_mpc_actions():
     # sha256 of 25 cycles of mpc's actions (α 0.95, paper-5r4o, seed 3), recorded on
-    # the code before the sensor model existed (commit 124bb3a)
+    # the code before the sensor model existed (commit 124bb3a), whose belief knew no
+    # contacts (contacts="ignore", the default before 2026-12-25)
     from riskenv.envs import registry
 
     env = riskenv.parallel_env("paper-5r4o")
-    policy = registry.make("mpc", alpha=0.95)
+    policy = registry.make("mpc", alpha=0.95, belief={"contacts": "ignore"})
     obs, _ = env.reset(seed=3)
     policy.reset(env, 3)
     h = hashlib.sha256()

@@ -31,7 +31,7 @@ Kalman filter the ``rvo`` and ``mpc`` policies keep (:mod:`controllers.belief`).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 from gymnasium import spaces
@@ -62,7 +62,9 @@ class FeatureConfig:
     belief: the Kalman belief's model and noise choices; the paper's constant-velocity
         filter (``model="cv"``), which the shipped checkpoint was trained with. A
         checkpoint's belief without a ``model`` (written before there were models) is
-        that filter too.
+        that filter too. It knows no contacts: ``contacts`` unset becomes
+        ``"ignore"`` (the batched training path has no contact model), and
+        ``"push"`` is refused.
     version: the layout's version (:data:`FEATURE_VERSIONS`); a checkpoint written
         before versions existed has version 1, the layout it was trained on.
     """
@@ -96,6 +98,13 @@ class FeatureConfig:
             object.__setattr__(self, "belief", BeliefConfig(**{"model": "cv", **self.belief}))
         if not isinstance(self.belief, BeliefConfig):
             raise ValueError(f"belief must be a BeliefConfig, got {self.belief!r}")
+        if self.belief.contacts == "push":
+            raise ValueError(
+                "the features' belief has no contact model (the batched training path, "
+                "baselines/ppo/batch_belief.py, has none): got belief contacts='push'"
+            )
+        if self.belief.contacts is None:  # the "reflect" default would push
+            object.__setattr__(self, "belief", replace(self.belief, contacts="ignore"))
 
     @property
     def size(self) -> int:
