@@ -176,7 +176,7 @@ class ObstacleBelief:
             if cv or config.negative_information == "off"
             else MissModel.from_scenario(scenario, config.miss_floor, config.negative_information),
             contact_radii=(scenario.obstacle_radius, scenario.robot_radius)
-            if config.contact_model == "push"
+            if config.contacts == "push"
             else None,
         )
 
@@ -322,9 +322,8 @@ class ObstacleBelief:
         x, P = self._step(x, P, q_vel)
         if self.contact_radii is not None:
             radius, robot_radius = self.contact_radii
-            x[:, :2] = pushed_apart(
-                x[:, :2], robots, radius=radius, robot_radius=robot_radius, fixed=fixed
-            )
+            push = batch.pushed_apart if self.kalman == "batched" else pushed_apart
+            x[:, :2] = push(x[:, :2], robots, radius=radius, robot_radius=robot_radius, fixed=fixed)
         return x, P
 
     def _widened(
@@ -509,12 +508,12 @@ class ObstacleBelief:
         if not (is_integer(horizon) and horizon >= 1):
             raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
         x, P = self._now()
-        compiled = self.world is not None and self.kalman == "batched"
-        if compiled and self.contact_radii is None:
+        if self.world is not None and self.kalman == "batched":
             w = self.world
             return batch.reflected_predict(
                 x, P, horizon, dt=self.dt, q_vel=self.velocity_noise, q_pos=self.position_noise,
                 workspace=self._walls, radius=w.radius, max_speed=w.max_speed,
+                contact_radius=None if self.contact_radii is None else self.contact_radii[0],
             )  # fmt: skip
         means = np.empty((horizon, self.n_obstacles, 2))
         covs = np.empty((horizon, self.n_obstacles, 2, 2))

@@ -70,8 +70,8 @@ class BeliefConfig:
             with each other (:func:`controllers.motion.pushed_apart`): a contact blocks
             an obstacle's displacement and leaves its velocity, so the filter no longer
             reads a contact as a change of velocity; ``"ignore"``: the motion model
-            knows no contact (the default until 2026-12-25); ``None`` (default):
-            ``"push"`` for ``"reflect"``, none for ``"cv"`` (:attr:`contact_model`).
+            knows no contact (the default until 2026-12-25); ``None`` (default) becomes
+            ``"push"`` for ``"reflect"`` and ``"ignore"`` for ``"cv"``.
         miss_floor: the least likelihood of a miss the belief gives a point it deems
             visible (in ``[0, 1]``): it judges occlusion from its own estimates of the
             other obstacles, so a point it deems visible may not be.
@@ -88,14 +88,6 @@ class BeliefConfig:
     negative_information: str = "always"
     miss_floor: float = 0.05
     contacts: str | None = None
-
-    @property
-    def contact_model(self) -> str:
-        """The contact model in force: ``contacts``, or for ``None`` ``"push"`` under
-        ``"reflect"`` and ``"ignore"`` under ``"cv"``."""
-        if self.contacts is not None:
-            return self.contacts
-        return "ignore" if self.model == "cv" else "push"
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -114,6 +106,8 @@ class BeliefConfig:
                 "BeliefConfig contacts='push' needs model='reflect' (the paper's cv filter "
                 "knows no walls and no contacts), got model='cv'"
             )
+        if self.contacts is None:  # resolved, so that what is recorded says what ran
+            object.__setattr__(self, "contacts", "ignore" if self.model == "cv" else "push")
         if self.kalman not in KALMANS:
             raise ValueError(f"BeliefConfig kalman must be one of {KALMANS}, got {self.kalman!r}")
         for f in fields(self):

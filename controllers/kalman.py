@@ -133,23 +133,142 @@ def reflected_predict(
     workspace: np.ndarray,
     radius: float,
     max_speed: float,
+    contact_radius: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``horizon`` reflected steps in one compiled call: position means (N, M, 2) and
-    covariances (N, M, 2, 2) after steps 1 … N (the belief's open-loop prediction)."""
+    covariances (N, M, 2, 2) after steps 1 … N (the belief's open-loop prediction);
+    with ``contact_radius`` (R_obs), the means pushed apart after each step
+    (:func:`pushed_apart` without robots)."""
     q2 = np.full(len(x), float(q_vel) ** 2)
     return _predict_kernel(
         np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(P, dtype=float), q2,
         int(horizon), float(dt), float(q_pos) ** 2, np.asarray(workspace, dtype=float),
-        float(radius), float(max_speed),
+        float(radius), float(max_speed), 0.0 if contact_radius is None else float(contact_radius),
+    )  # fmt: skip
+
+
+def pushed_apart(
+    positions: np.ndarray,
+    robots: np.ndarray | None,
+    *,
+    radius: float,
+    robot_radius: float,
+    fixed: np.ndarray | None = None,
+) -> np.ndarray:
+    """:func:`controllers.motion.pushed_apart` (same arguments, same result to 1e-12),
+    one compiled loop."""
+    none = np.empty((0, 2))
+    return _push_kernel(
+        np.array(positions, dtype=float),
+        none if robots is None else np.ascontiguousarray(robots, dtype=float).reshape(-1, 2),
+        none if fixed is None else np.ascontiguousarray(fixed, dtype=float).reshape(-1, 2),
+        float(radius), float(robot_radius),
     )  # fmt: skip
 
 
 @njit(cache=True, fastmath=False)
-def _predict_kernel(x, P, q2, horizon, dt, q_pos2, walls, radius, max_speed):
+def _two_sum_square(v, csum, frac1, frac2):
+    """One term of CPython's ``math.hypot``: v² exactly (Dekker's split), added to
+    ``csum`` exactly, the rounding parts to ``frac1`` and ``frac2``."""
+    t = v * 134217729.0  # Veltkamp's constant, 2²⁷ + 1
+    hi = t - (t - v)
+    lo = v - hi
+    p, q = hi * hi, hi * lo + lo * hi
+    sq_hi = p + q
+    sq_lo = p - sq_hi + q + lo * lo
+    total = csum + sq_hi
+    return total, frac1 + sq_lo, frac2 + ((csum - total) + sq_hi)
+
+
+@njit(cache=True, fastmath=False)
+def _hypot(x, y):
+    """``math.hypot(x, y)`` as CPython 3.11 computes it (``vector_norm``: scaled,
+    summed in double-length arithmetic, one differential correction), bit for bit, so
+    that the compiled push equals :func:`controllers.motion.pushed_apart`; C's
+    ``hypot`` differs from it in the last bit about once in 170."""
+    x, y = abs(x), abs(y)
+    top = max(x, y)
+    if math.isinf(top):
+        return top
+    if math.isnan(x) or math.isnan(y):
+        return math.nan
+    if top == 0.0:
+        return 0.0
+    if top < _DBL_MIN:  # subnormal: scaled up exactly, as CPython does
+        return _DBL_MIN * _scaled_hypot(x / _DBL_MIN, y / _DBL_MIN, top / _DBL_MIN)
+    return _scaled_hypot(x, y, top)
+
+
+_DBL_MIN = 2.2250738585072014e-308
+
+
+@njit(cache=True, fastmath=False)
+def _scaled_hypot(x, y, top):
+    """:func:`_hypot` of finite x, y ≥ 0 with max(x, y) = ``top``, a normal number."""
+    scale = math.ldexp(1.0, -math.frexp(top)[1])
+    csum, frac1, frac2 = _two_sum_square(x * scale, 1.0, 0.0, 0.0)
+    csum, frac1, frac2 = _two_sum_square(y * scale, csum, frac1, frac2)
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    t = -h * 134217729.0  # the correction: csum − h², again exactly
+    nh = -h
+    hi = t - (t - nh)
+    lo = nh - hi
+    h_hi = h * 134217729.0
+    h_hi = h_hi - (h_hi - h)
+    h_lo = h - h_hi
+    p, q = hi * h_hi, hi * h_lo + lo * h_hi
+    pr_hi = p + q
+    pr_lo = p - pr_hi + q + lo * h_lo
+    total = csum + pr_hi
+    frac1 += pr_lo
+    frac2 += (csum - total) + pr_hi
+    h += (total - 1.0 + (frac1 + frac2)) / (2.0 * h)
+    return h / scale
+
+
+@njit(cache=True, fastmath=False)
+def _push_kernel(out, robots, fixed, radius, robot_radius):
+    """In place on ``out`` (M, 2): the pairs (half each, index order), then the fixed
+    means (half), then the robots (all of it), as ``motion.pushed_apart``."""
+    m, contact = out.shape[0], 2.0 * radius
+    for j in range(m):
+        for k in range(j + 1, m):
+            gx, gy = out[j, 0] - out[k, 0], out[j, 1] - out[k, 1]
+            if abs(gx) >= contact or abs(gy) >= contact:  # d ≥ max(|gx|, |gy|): apart
+                continue
+            d = _hypot(gx, gy)
+            if 0 < d < contact:  # NaN compares False
+                f = 0.5 * (contact - d) / d
+                out[j, 0] += f * gx
+                out[j, 1] += f * gy
+                out[k, 0] -= f * gx
+                out[k, 1] -= f * gy
+    for others, reach, share in ((fixed, contact, 0.5), (robots, radius + robot_radius, 1.0)):
+        for j in range(m):
+            for c in range(others.shape[0]):
+                gx, gy = out[j, 0] - others[c, 0], out[j, 1] - others[c, 1]
+                if abs(gx) >= reach or abs(gy) >= reach:
+                    continue
+                d = _hypot(gx, gy)
+                if 0 < d < reach:
+                    f = share * (reach - d) / d
+                    out[j, 0] += f * gx
+                    out[j, 1] += f * gy
+    return out
+
+
+@njit(cache=True, fastmath=False)
+def _predict_kernel(x, P, q2, horizon, dt, q_pos2, walls, radius, max_speed, contact_radius):
+    """``horizon`` reflected steps; with ``contact_radius`` > 0 the means pushed apart
+    after each (no robots: they move over the horizon)."""
     m = x.shape[0]
     means, covs = np.empty((horizon, m, 2)), np.empty((horizon, m, 2, 2))
+    none = np.empty((0, 2))
     for i in range(horizon):
         x, P = _reflect_kernel(x, P, q2, dt, q_pos2, walls, radius, max_speed)
+        if contact_radius > 0:
+            pos = np.ascontiguousarray(x[:, :2])
+            x[:, :2] = _push_kernel(pos, none, none, contact_radius, 0.0)
         means[i] = x[:, :2]
         covs[i] = P[:, :2, :2]
     return means, covs

@@ -1,6 +1,8 @@
 """The belief's contact model (``belief={contacts="push"}``): overlapping means pushed
 apart as the physics does (hand cases), velocities untouched, and the option's checks."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -42,11 +44,11 @@ def test_the_robots_win_over_a_pair_push_and_fixed_means_push_by_half():
     np.testing.assert_allclose(out, [[4.0, 4.9]], atol=1e-12)
 
 
-def head_on(contacts):
+def head_on(contacts, kalman="batched"):
     """Two obstacles measured exactly for 10 steps coming at each other along x at
     0.5 m/s, then predicted 12 steps: the predicted means."""
     scenario = riskenv.Scenario(name="two", n_robots=1, n_obstacles=2, sigma_meas=0.01)
-    belief = ObstacleBelief.from_scenario(scenario, BeliefConfig(contacts=contacts))
+    belief = ObstacleBelief.from_scenario(scenario, BeliefConfig(contacts=contacts, kalman=kalman))
     for t in range(10):
         z = np.array([[2.0 + 0.1 * t, 5.0], [6.0 - 0.1 * t, 5.0]])
         belief.update(z, robots=np.array([[9.0, 1.0]]))
@@ -115,10 +117,10 @@ def test_an_unknown_contact_model_is_refused_with_the_value():
 
 
 def test_push_is_the_reflect_default_and_cv_knows_no_contacts():
-    assert BeliefConfig().contacts is None
-    assert BeliefConfig().contact_model == "push"
-    assert BeliefConfig(model="cv").contact_model == "ignore"
-    assert BeliefConfig(contacts="ignore").contact_model == "ignore"
+    # resolved when built, so that what a run records (policies.json) says what ran
+    assert BeliefConfig().contacts == "push"
+    assert BeliefConfig(model="cv").contacts == "ignore"
+    assert BeliefConfig(contacts="ignore").contacts == "ignore"
     scenario = riskenv.scenarios.get("paper-5r4o")
     assert ObstacleBelief.from_scenario(scenario).contact_radii == (0.35, 0.25)
     assert (
@@ -134,7 +136,47 @@ def test_push_is_the_reflect_default_and_cv_knows_no_contacts():
 def test_the_ppo_features_belief_knows_no_contacts():
     from baselines.ppo.features import FeatureConfig
 
-    assert FeatureConfig(belief=BeliefConfig()).belief.contacts == "ignore"
+    assert FeatureConfig().belief.contacts == "ignore"
     assert FeatureConfig(belief={"model": "reflect"}).belief.contacts == "ignore"
+    assert FeatureConfig(belief=BeliefConfig(contacts="ignore")).belief.model == "reflect"
     with pytest.raises(ValueError, match=r"features' belief has no contact model .*'push'"):
-        FeatureConfig(belief=BeliefConfig(contacts="push"))
+        FeatureConfig(belief=BeliefConfig())
+    with pytest.raises(ValueError, match=r"features' belief has no contact model .*'push'"):
+        FeatureConfig(belief={"model": "reflect", "contacts": "push"})
+
+
+def test_the_compiled_push_equals_the_reference_bit_for_bit():
+    from numba import njit
+
+    from controllers import kalman
+
+    rng = np.random.default_rng(6)
+    for _ in range(500):
+        m, k, f = rng.integers(0, 10), rng.integers(0, 4), rng.integers(0, 3)
+        positions = rng.uniform(0, 2, size=(m, 2))
+        if m:
+            positions[rng.integers(0, m)] = np.nan
+        robots = rng.uniform(0, 2, size=(k, 2)) if k else None
+        fixed = rng.uniform(0, 2, size=(f, 2)) if f else None
+        ours = kalman.pushed_apart(positions, robots, fixed=fixed, **RADII)
+        reference = pushed_apart(positions, robots, fixed=fixed, **RADII)
+        np.testing.assert_array_equal(ours, reference)
+
+    @njit
+    def hypots(a, b):
+        out = np.empty(len(a))
+        for i in range(len(a)):
+            out[i] = kalman._hypot(a[i], b[i])
+        return out
+
+    a, b = rng.normal(size=(2, 20000)) * rng.choice([1e-3, 1.0, 1e3], size=(2, 20000))
+    expected = [math.hypot(x, y) for x, y in zip(a.tolist(), b.tolist(), strict=True)]
+    np.testing.assert_array_equal(hypots(a, b), expected)  # CPython's, not C's hypot
+
+
+def test_the_compiled_prediction_pushes_as_the_step_by_step_one():
+    # "filterpy" predicts step by step with controllers.motion (the reference)
+    _, compiled = head_on("push")
+    _, stepwise = head_on("push", kalman="filterpy")
+    np.testing.assert_allclose(compiled, stepwise, atol=1e-12)
+    assert np.abs(compiled[-1, 1, 0] - compiled[-1, 0, 0]) >= 0.7 - 1e-9  # held at contact

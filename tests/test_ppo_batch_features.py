@@ -56,7 +56,7 @@ def run(config, steps=40, seed=3):
 @pytest.mark.parametrize(
     "config",
     [FeatureConfig(), FeatureConfig(nearest_obstacles=5, nearest_robots=6),
-     FeatureConfig(nearest_obstacles=1, nearest_robots=0, belief=BeliefConfig())],
+     FeatureConfig(nearest_obstacles=1, nearest_robots=0, belief=BeliefConfig(contacts="ignore"))],
 )  # fmt: skip
 def test_batched_features_equal_the_feature_encoder(config):
     worst, compared = run(config)
@@ -66,7 +66,7 @@ def test_batched_features_equal_the_feature_encoder(config):
 
 def test_batched_belief_equals_each_robots_obstacle_belief():
     """The reflecting belief (with manoeuvre redo) of every robot against its own."""
-    for config in (BeliefConfig(), BeliefConfig(model="cv", position_noise=0.02)):
+    for config in (BeliefConfig(contacts="ignore"), BeliefConfig(model="cv", position_noise=0.02)):
         encoder = BatchFeatureEncoder([P5, P3], FeatureConfig(belief=config))
         rng = np.random.default_rng(1)
         singles = [[ObstacleBelief.from_scenario(s, config) for _ in range(s.n_robots)]

@@ -31,7 +31,7 @@ Kalman filter the ``rvo`` and ``mpc`` policies keep (:mod:`controllers.belief`).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from gymnasium import spaces
@@ -62,9 +62,9 @@ class FeatureConfig:
     belief: the Kalman belief's model and noise choices; the paper's constant-velocity
         filter (``model="cv"``), which the shipped checkpoint was trained with. A
         checkpoint's belief without a ``model`` (written before there were models) is
-        that filter too. It knows no contacts: ``contacts`` unset becomes
-        ``"ignore"`` (the batched training path has no contact model), and
-        ``"push"`` is refused.
+        that filter too. It knows no contacts (the batched training path has no
+        contact model): ``"push"`` is refused, and in a mapping ``contacts`` unset
+        means ``"ignore"``.
     version: the layout's version (:data:`FEATURE_VERSIONS`); a checkpoint written
         before versions existed has version 1, the layout it was trained on.
     """
@@ -94,17 +94,19 @@ class FeatureConfig:
             value = getattr(self, key)
             if not (is_number(value) and value > 0):
                 raise ValueError(f"{key} must be a number > 0, got {value!r}")
-        if isinstance(self.belief, Mapping):  # from a checkpoint's JSON
-            object.__setattr__(self, "belief", BeliefConfig(**{"model": "cv", **self.belief}))
+        if isinstance(self.belief, Mapping):  # from a checkpoint's JSON, or a CLI option
+            fields = {"model": "cv", **self.belief}
+            if fields.get("contacts") is None:  # not "push", the "reflect" default
+                fields["contacts"] = "ignore"
+            object.__setattr__(self, "belief", BeliefConfig(**fields))
         if not isinstance(self.belief, BeliefConfig):
             raise ValueError(f"belief must be a BeliefConfig, got {self.belief!r}")
         if self.belief.contacts == "push":
             raise ValueError(
                 "the features' belief has no contact model (the batched training path, "
-                "baselines/ppo/batch_belief.py, has none): got belief contacts='push'"
+                "baselines/ppo/batch_belief.py, has none): got belief contacts='push' "
+                '(the "reflect" default); give it contacts="ignore"'
             )
-        if self.belief.contacts is None:  # the "reflect" default would push
-            object.__setattr__(self, "belief", replace(self.belief, contacts="ignore"))
 
     @property
     def size(self) -> int:
