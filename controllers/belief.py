@@ -19,6 +19,8 @@ from scipy.stats import chi2
 
 from controllers import kalman as batch
 from controllers.belief_config import KALMANS, MODELS, BeliefConfig, KnownWorld, belief_config
+from controllers.belief_filterpy import FilterpyTracks
+from controllers.belief_views import MissMemory
 from controllers.measurement import MeasurementModel, ObserverHistory
 from controllers.motion import constant_velocity_model, pushed_apart, reflected_step
 from controllers.negative import MissModel
@@ -36,7 +38,7 @@ def _non_negative(value: object) -> bool:
     return is_number(value) and value >= 0
 
 
-class ObstacleBelief:
+class ObstacleBelief(MissMemory, FilterpyTracks):
     """One robot's belief over M obstacles: a Kalman filter per obstacle (paper §3.3).
 
     A track starts at an obstacle's first measurement z: x = [z, 0, 0],
@@ -235,68 +237,6 @@ class ObstacleBelief:
         if self.misses is not None:
             self._remember_view(seen, origin, robots_then)
 
-    def _remember_view(
-        self, seen: np.ndarray, origin: np.ndarray | None, robots: np.ndarray | None
-    ) -> None:
-        """Keep this step's view: the observer, the range and what occluded it."""
-        if origin is None:
-            self._clear.clear()
-            return
-        x = self._x if self.kalman == "batched" else self._stacked()[0]
-        discs, radii = self.misses.occluders(origin, robots, x[seen, :2])
-        view = (np.array(origin, dtype=float), self.misses.max_range, discs, radii)
-        self._clear.append((*view, self.misses.obstacle_radius))
-
-    @property
-    def missed_streak(self) -> np.ndarray:
-        """(M,) int: consecutive updates up to now in which each track was missed."""
-        return self._streak.copy()
-
-    @property
-    def unseen_fraction(self) -> np.ndarray:
-        """(M,): the part of each track's predicted mass the sensor could not see at its
-        last miss (:meth:`controllers.negative.MissModel.condition_with_view`)."""
-        return self._unseen.copy()
-
-    @property
-    def miss_probability(self) -> float | None:
-        """The likelihood of a miss in view the belief uses, or ``None`` without
-        negative information."""
-        return None if self.misses is None else self.misses.p_miss
-
-    @property
-    def views_remembered(self) -> int:
-        """How many of the last steps' views :meth:`views` can give."""
-        return len(self._clear) if self.misses is not None else 0
-
-    def views(self, steps: int) -> list[tuple]:
-        """The sensor's view in each of the last ``steps`` updates, as the arguments of
-        :func:`controllers.clearance.hidden_distance` after the points: (observer,
-        max_range, occluding discs, their radii, obstacle radius)."""
-        if not (is_integer(steps) and 1 <= steps <= self.views_remembered):
-            raise ValueError(
-                f"steps must be an integer in [1, {self.views_remembered}], got {steps!r}"
-            )
-        return list(self._clear)[-steps:]
-
-    def _condition_on_misses(
-        self, missed: np.ndarray, seen: np.ndarray, origin: np.ndarray | None,
-        robots: np.ndarray | None,
-    ) -> None:  # fmt: skip
-        """Condition the tracks ``missed`` (M,) on their miss, given what occluded the
-        sensor then: the other robots and the obstacles measured this step."""
-        x, P = (self._x, self._P) if self.kalman == "batched" else self._stacked()
-        x_post, P_post, unseen = self.misses.condition_with_view(
-            x[missed], P[missed], origin, robots, x[seen, :2]
-        )
-        self._unseen[missed] = unseen
-        if self.kalman == "batched":
-            self._x[missed], self._P[missed] = x_post, P_post
-            return
-        for k, j in enumerate(np.flatnonzero(missed)):
-            kf = self._filters[j]
-            kf.x, kf.P = x_post[k].reshape(4, 1), P_post[k]
-
     def _q(self, x: np.ndarray) -> float | np.ndarray:
         """q_vel of each track's time update: ``manoeuvre_noise`` added for those
         within ``contact_distance`` of a robot (K,), else the scalar q_vel."""
@@ -382,42 +322,6 @@ class ObstacleBelief:
         P[:, 2, 2] = P[:, 3, 3] = self._v2
         return np.hstack([z, np.zeros_like(z)]), P
 
-    def _filterpy_update(self, z: np.ndarray, seen: np.ndarray, origin: np.ndarray | None) -> None:
-        """:meth:`_batched_update` with a filterpy ``KalmanFilter`` per obstacle."""
-        x, P = self._stacked()
-        if self.world is not None and self._tracked.any():  # every track's prior at once
-            prior = np.full_like(x, np.nan), np.full_like(P, np.nan)
-            t = self._tracked
-            prior[0][t], prior[1][t] = self._prior(x[t], P[t], self._q(x[t]), self._robots_then)
-        for j in range(self.n_obstacles):
-            kf = self._filters[j]
-            if kf is None:
-                if seen[j]:
-                    self._filters[j] = self._new_filter(z[j], origin)
-                continue
-            if self.world is None:
-                kf.predict()
-            else:
-                kf.x, kf.P = prior[0][j].reshape(4, 1), prior[1][j].copy()
-            if not seen[j]:
-                continue
-            R = self.sensing.covariances(kf.x[:2, 0][None], origin)[0]
-            kf.update(z[j].reshape(2, 1), R=R)
-            if self.world is not None and kf.mahalanobis**2 > self.nis_limit:
-                self.manoeuvres += 1  # a manoeuvre: redo it, widened
-                others = np.delete(prior[0][:, :2], j, axis=0)  # NaN rows push nothing
-                xm, Pm = self._widened(x[j : j + 1], P[j : j + 1], others)
-                kf.x, kf.P = xm[0].reshape(4, 1), Pm[0]
-                kf.update(z[j].reshape(2, 1), R=R)
-
-    def _stacked(self) -> tuple[np.ndarray, np.ndarray]:
-        """The filters' means (M, 4) and covariances (M, 4, 4), NaN without a track."""
-        x, P = np.full((self.n_obstacles, 4), np.nan), np.full((self.n_obstacles, 4, 4), np.nan)
-        for j, kf in enumerate(self._filters):
-            if kf is not None:
-                x[j], P[j] = kf.x[:, 0], kf.P
-        return x, P
-
     def _step(self, x: np.ndarray, P: np.ndarray, q_vel: float) -> tuple[np.ndarray, np.ndarray]:
         """The reflecting time update of (M, 4) means and (M, 4, 4) covariances
         (compiled for ``"batched"``, the numpy reference for ``"filterpy"``)."""
@@ -450,13 +354,6 @@ class ObstacleBelief:
                 f"{seen.dtype} {seen.shape}"
             )
         return seen
-
-    def _new_filter(self, z: np.ndarray, origin: np.ndarray | None) -> KalmanFilter:
-        kf = KalmanFilter(dim_x=4, dim_z=2)
-        kf.F, kf.H, kf.Q, kf.R = self.F.copy(), self.H.copy(), self.Q.copy(), self.R.copy()
-        x, P = self._first(z[None], origin)
-        kf.x, kf.P = x[0].reshape(4, 1), P[0]
-        return kf
 
     def _require_initialised(self) -> None:
         if not self._initialised:
