@@ -167,17 +167,29 @@ def pushed_apart(
 
 
 @njit(cache=True, fastmath=False)
-def _two_sum_square(v, csum, frac1, frac2):
-    """One term of CPython's ``math.hypot``: v² exactly (Dekker's split), added to
-    ``csum`` exactly, the rounding parts to ``frac1`` and ``frac2``."""
-    t = v * 134217729.0  # Veltkamp's constant, 2²⁷ + 1
+def _split(v):
+    """Dekker's split of v into a high and a low half (Veltkamp's constant 2²⁷ + 1)."""
+    t = v * 134217729.0
     hi = t - (t - v)
-    lo = v - hi
-    p, q = hi * hi, hi * lo + lo * hi
-    sq_hi = p + q
-    sq_lo = p - sq_hi + q + lo * lo
-    total = csum + sq_hi
-    return total, frac1 + sq_lo, frac2 + ((csum - total) + sq_hi)
+    return hi, v - hi
+
+
+@njit(cache=True, fastmath=False)
+def _product(x, y):
+    """x·y exactly, as (rounded product, its rounding error): Dekker's mul12."""
+    xh, xl = _split(x)
+    yh, yl = _split(y)
+    p, q = xh * yh, xh * yl + xl * yh
+    z = p + q
+    return z, p - z + q + xl * yl
+
+
+@njit(cache=True, fastmath=False)
+def _add_term(csum, frac1, frac2, hi, lo):
+    """CPython's step of ``vector_norm``: the term hi + lo added to ``csum`` exactly
+    (a fast two-sum), the rounding parts to ``frac1`` and ``frac2``."""
+    total = csum + hi
+    return total, frac1 + lo, frac2 + ((csum - total) + hi)
 
 
 @njit(cache=True, fastmath=False)
@@ -206,23 +218,11 @@ _DBL_MIN = 2.2250738585072014e-308
 def _scaled_hypot(x, y, top):
     """:func:`_hypot` of finite x, y ≥ 0 with max(x, y) = ``top``, a normal number."""
     scale = math.ldexp(1.0, -math.frexp(top)[1])
-    csum, frac1, frac2 = _two_sum_square(x * scale, 1.0, 0.0, 0.0)
-    csum, frac1, frac2 = _two_sum_square(y * scale, csum, frac1, frac2)
+    csum, frac1, frac2 = _add_term(1.0, 0.0, 0.0, *_product(x * scale, x * scale))
+    csum, frac1, frac2 = _add_term(csum, frac1, frac2, *_product(y * scale, y * scale))
     h = math.sqrt(csum - 1.0 + (frac1 + frac2))
-    t = -h * 134217729.0  # the correction: csum − h², again exactly
-    nh = -h
-    hi = t - (t - nh)
-    lo = nh - hi
-    h_hi = h * 134217729.0
-    h_hi = h_hi - (h_hi - h)
-    h_lo = h - h_hi
-    p, q = hi * h_hi, hi * h_lo + lo * h_hi
-    pr_hi = p + q
-    pr_lo = p - pr_hi + q + lo * h_lo
-    total = csum + pr_hi
-    frac1 += pr_lo
-    frac2 += (csum - total) + pr_hi
-    h += (total - 1.0 + (frac1 + frac2)) / (2.0 * h)
+    csum, frac1, frac2 = _add_term(csum, frac1, frac2, *_product(-h, h))  # csum − h²
+    h += (csum - 1.0 + (frac1 + frac2)) / (2.0 * h)  # one differential correction
     return h / scale
 
 
