@@ -180,3 +180,24 @@ def test_the_compiled_prediction_pushes_as_the_step_by_step_one():
     _, stepwise = head_on("push", kalman="filterpy")
     np.testing.assert_allclose(compiled, stepwise, atol=1e-12)
     assert np.abs(compiled[-1, 1, 0] - compiled[-1, 0, 0]) >= 0.7 - 1e-9  # held at contact
+
+
+def test_a_resume_over_episodes_of_the_belief_before_is_refused(tmp_path, capsys):
+    # a directory written before contacts existed records no contacts key: it is not
+    # read as the default, since the default is resolved ("push") when recorded
+    import json
+
+    from riskenv.evaluate import main
+
+    out = str(tmp_path / "out")
+    args = ["--policy", "mpc", "--scenario", "paper-3r2o", "--episodes", "1", "--max-steps", "3"]
+    assert main([*args, "--out", out, "--quiet"]) == 0
+    policies = tmp_path / "out" / "policies.json"
+    rows = json.loads(policies.read_text())
+    assert rows["mpc"]["options"]["belief"]["contacts"] == "push"
+    del rows["mpc"]["options"]["belief"]["contacts"]
+    policies.write_text(json.dumps(rows))
+    with pytest.raises(SystemExit) as exit_:
+        main([*args, "--episodes", "2", "--out", out, "--resume", "--quiet"])
+    assert exit_.value.code == 2
+    assert "options.belief.contacts=None there, 'push' now" in capsys.readouterr().err
