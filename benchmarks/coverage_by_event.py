@@ -83,8 +83,7 @@ def samples(
     made = []
     for t in range(steps + HORIZON):
         seen = layout.decode(obs["robot_0"])
-        team = np.vstack([seen.position[None], seen.other_positions])
-        model.update(seen.obstacle_measurements, seen.measured, seen.position, team)
+        model.observe(seen)
         if warm_up <= t < steps:
             made.append((t, *model.predict(HORIZON)))
         obs, *_ = env.step(zero)

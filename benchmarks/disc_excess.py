@@ -58,8 +58,7 @@ def samples(
     truth, made = [env.unwrapped.simulation.world.obstacle_positions()], []
     for t in range(steps + HORIZON):
         seen = layout.decode(obs["robot_0"])
-        robots = np.vstack([seen.position[None], seen.other_positions])
-        belief.update(seen.obstacle_measurements, seen.measured, seen.position, robots)
+        belief.observe(seen)
         if 5 <= t < steps:
             made.append((t, *belief.predict(HORIZON)))
         obs, *_ = env.step(zero)

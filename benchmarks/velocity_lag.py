@@ -44,8 +44,7 @@ def episode(scenario: str, seed: int, steps: int, belief: dict) -> dict[str, np.
     for t in range(steps):
         obs, *_ = env.step(zero)
         seen = layout.decode(obs["robot_0"])
-        robots = np.vstack([seen.position[None], seen.other_positions])
-        tracker.update(seen.obstacle_measurements, seen.measured, seen.position, robots)
+        tracker.observe(seen)
         flags = env.unwrapped.recorder._manoeuvres[-1]
         last[(flags & MANOEUVRE) > 0] = t
         v, v_hat = sim.obstacle_velocities, tracker.velocity

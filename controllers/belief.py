@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from typing import Any
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
@@ -236,6 +237,13 @@ class ObstacleBelief(MissMemory, FilterpyTracks):
             self._condition_on_misses(missed, seen, origin, robots_then)
         if self.misses is not None:
             self._remember_view(seen, origin, robots_then)
+
+    def observe(self, seen: Any) -> None:
+        """:meth:`update` with one robot's decoded observation
+        (:meth:`riskenv.ObservationLayout.decode`): its obstacle measurements and which
+        were measured, its position, and the team's positions, its own first."""
+        robots = np.vstack([seen.position[None], seen.other_positions])
+        self.update(seen.obstacle_measurements, seen.measured, seen.position, robots)
 
     def _q(self, x: np.ndarray) -> float | np.ndarray:
         """q_vel of each track's time update: ``manoeuvre_noise`` added for those

@@ -282,8 +282,7 @@ class RiskBoundedMPC:
 
     def _problem(self, i: int, seen: Any, planned: set[int]) -> PlanningProblem:
         belief = self._beliefs[i]
-        robots = np.vstack([seen.position[None], seen.other_positions])
-        belief.update(seen.obstacle_measurements, seen.measured, seen.position, robots)
+        belief.observe(seen)
         n_steps = self.config.horizon
         tracked = belief.tracked  # an obstacle never measured yet has no track: left out
         if tracked.any():

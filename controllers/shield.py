@@ -52,6 +52,12 @@ heading (with the obstacle look-ahead), or ``unresolved`` (nothing passed the ha
 the least unsafe applied; the induction rules it out)."""
 
 
+def _from_mapping(value: Any, kind: type, label: str) -> Any:
+    """``value`` built as a ``kind`` when it is a mapping of its fields (an ``--option``),
+    else as it is (a ``kind``, ``None``, or a wrong value ``CommandShield`` refuses)."""
+    return from_fields(value, kind, label) if isinstance(value, Mapping) else value
+
+
 def _index(agent: str) -> int:
     return int(agent.rsplit("_", 1)[1])
 
@@ -136,8 +142,7 @@ class CommandShield:
         if belief is None:
             belief = ObstacleBelief.from_scenario(self._scenario, self.obstacles.belief)
             self._beliefs[i] = belief
-        robots = np.vstack([seen.position[None], seen.other_positions])
-        belief.update(seen.obstacle_measurements, seen.measured, seen.position, robots)
+        belief.observe(seen)
         if not belief.tracked.any():
             return lambda command: 0.0
         means, _ = belief.predict(self.obstacles.horizon)
@@ -265,16 +270,8 @@ class ShieldedPolicy(Shield):
             raise ValueError(f"policy must name the policy to shield, got {policy!r}")
         if "alpha" in options and not registry.accepts(policy, "alpha"):
             options.pop("alpha")
-        config = (
-            from_fields(safety, SafetyConfig, "shield safety")
-            if isinstance(safety, Mapping)
-            else safety
-        )
-        look = (
-            from_fields(obstacles, ObstacleCheckConfig, "shield obstacles")
-            if isinstance(obstacles, Mapping)
-            else obstacles
-        )
+        config = _from_mapping(safety, SafetyConfig, "shield safety")
+        look = _from_mapping(obstacles, ObstacleCheckConfig, "shield obstacles")
         super().__init__(registry.make(policy, **options), config, look)
 
     @classmethod
