@@ -4,11 +4,13 @@ timeout no timer can hold."""
 
 import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
 
 import pytest
-from faults_common import finish, harness, rows, wait_for
+from faults_common import ENV, finish, harness, rows, wait_for
 
 from riskenv.backends.alarm import time_limit
 from riskenv.backends.run import BackendUnavailable, check_reachable
@@ -66,6 +68,34 @@ def test_a_stuck_one_worker_run_still_ends_on_a_signal(tmp_path, sig, code):
     assert "the episode running in this process did not stop within 5 s" in err
     assert "Traceback" not in err
     assert [r["policy"] for r in rows(out)] == ["random"]  # the finished episode is kept
+
+
+SWALLOWS = """
+import os, signal, sys, time
+from riskenv.backends.watchdog import signals_end_stuck_episodes
+
+class SignalsInItsFinalizer:  # the signal lands where Python cannot raise it
+    def __del__(self):
+        os.kill(os.getpid(), signal.SIGINT)
+        sum(range(10_000))
+
+try:
+    with signals_end_stuck_episodes(grace=60):
+        SignalsInItsFinalizer()
+        end = time.monotonic() + 20
+        while time.monotonic() < end:
+            time.sleep(0.01)
+        print("lost")
+except KeyboardInterrupt:
+    print("interrupted")
+"""
+
+
+def test_an_interrupt_swallowed_by_a_finalizer_is_raised_again_in_the_harness():
+    done = subprocess.run([sys.executable, "-c", SWALLOWS], capture_output=True, text=True,
+                          timeout=60, env=ENV)  # fmt: skip
+    assert done.stdout.strip() == "interrupted"
+    assert "Exception ignored" not in done.stderr and "Traceback" not in done.stderr
 
 
 def test_an_address_that_accepts_but_does_not_speak_grpc_is_refused_in_seconds():

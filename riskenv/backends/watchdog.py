@@ -5,7 +5,13 @@ would be ignored. :func:`signals_end_stuck_episodes` watches for them from a thr
 (``signal.set_wakeup_fd``, written by the C-level handler even while the main thread
 is stuck) and, if the main thread has not left the block :data:`GRACE_S` seconds
 after one, says so on stderr and ends the process with 128 + the signal's number
-(130 for SIGINT, 143 for SIGTERM); the episodes that finished are on disk already."""
+(130 for SIGINT, 143 for SIGTERM); the episodes that finished are on disk already.
+
+A signal can also land while the main thread runs a finalizer or a C library's
+callback (pymunk frees its bodies from one), where Python cannot raise: the
+``KeyboardInterrupt`` is printed as "Exception ignored" and lost. Within the block,
+:data:`sys.unraisablehook` takes such an interrupt silently and the watcher sends the
+signal again to the main thread, until it is raised in ordinary code."""
 
 from __future__ import annotations
 
@@ -15,6 +21,7 @@ import select
 import signal
 import sys
 import threading
+import time
 from collections.abc import Iterator
 
 _exit = os._exit  # the real one, even while riskenv.backends.alarm refuses it to policies
@@ -46,23 +53,34 @@ def signals_end_stuck_episodes(grace: float = GRACE_S) -> Iterator[None]:
         os.close(write)
         yield
         return
-    left = threading.Event()
-    watcher = threading.Thread(target=_watch, args=(read, left, grace), daemon=True,
-                               name="riskenv-signal-watchdog")  # fmt: skip
+    left, swallowed = threading.Event(), threading.Event()
+    previous_hook = sys.unraisablehook
+
+    def hook(unraisable: object) -> None:
+        if issubclass(getattr(unraisable, "exc_type", type(None)), KeyboardInterrupt):
+            swallowed.set()  # the watcher sends the signal again
+            return
+        previous_hook(unraisable)
+
+    sys.unraisablehook = hook
+    watcher = threading.Thread(target=_watch, args=(read, left, swallowed, grace),
+                               daemon=True, name="riskenv-signal-watchdog")  # fmt: skip
     watcher.start()
     try:
         yield
     finally:
         left.set()
+        sys.unraisablehook = previous_hook
         signal.set_wakeup_fd(-1)
         os.close(write)  # wakes the watcher: it reads end-of-file and returns
         watcher.join()
         os.close(read)
 
 
-def _watch(read: int, left: threading.Event, grace: float) -> None:
+def _watch(read: int, left: threading.Event, swallowed: threading.Event, grace: float) -> None:
     """Read signal numbers from ``read``; after a watched one, wait ``grace`` s for
-    ``left``, else end the process."""
+    ``left`` (sending the signal again each time a finalizer swallowed it), else end
+    the process."""
     while not left.is_set():
         ready, _, _ = select.select([read], [], [], 0.5)
         if not ready:
@@ -71,7 +89,7 @@ def _watch(read: int, left: threading.Event, grace: float) -> None:
         if not data:
             return
         watched = [s for s in data if s in WATCHED]
-        if watched and not left.wait(grace):
+        if watched and not _wait_for_exit(left, swallowed, watched[0], grace):
             name = signal.Signals(watched[0]).name
             sys.stderr.write(
                 f"{name}: the episode running in this process did not stop within "
@@ -81,3 +99,17 @@ def _watch(read: int, left: threading.Event, grace: float) -> None:
             )
             sys.stderr.flush()
             _exit(128 + watched[0])
+
+
+def _wait_for_exit(left: threading.Event, swallowed: threading.Event, signum: int,
+                   grace: float) -> bool:  # fmt: skip
+    """Whether ``left`` is set within ``grace`` s; meanwhile, each interrupt that
+    ``swallowed`` reports lost is sent again to the main thread."""
+    deadline = time.monotonic() + grace
+    while not left.wait(min(0.05, max(deadline - time.monotonic(), 0.0))):
+        if time.monotonic() >= deadline:
+            return False
+        if swallowed.is_set():
+            swallowed.clear()
+            signal.pthread_kill(threading.main_thread().ident, signum)
+    return True
