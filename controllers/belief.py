@@ -23,7 +23,12 @@ from controllers.belief_config import KALMANS, MODELS, BeliefConfig, KnownWorld,
 from controllers.belief_filterpy import FilterpyTracks
 from controllers.belief_views import MissMemory
 from controllers.measurement import MeasurementModel, ObserverHistory
-from controllers.motion import constant_velocity_model, pushed_apart, reflected_step
+from controllers.motion import (
+    constant_velocity_model,
+    contact_probability,
+    pushed_apart,
+    reflected_step,
+)
 from controllers.negative import MissModel
 from riskenv import Scenario
 from riskenv.checks import is_integer, is_number
@@ -77,6 +82,10 @@ class ObstacleBelief(MissMemory, FilterpyTracks):
             they were when the measurements were taken), every prediction over the
             horizon pushes the tracks apart only (:func:`controllers.motion.pushed_apart`);
             ``None``: no contacts.
+        contact_noise: with ``contact_radii``, the velocity std (m/s) a track takes in a
+            time update in proportion to its probability of a contact
+            (:func:`controllers.motion.contact_probability`): variance
+            ``contact_noise² · π_c`` per axis; ``None``: none.
     """
 
     def __init__(
@@ -96,6 +105,7 @@ class ObstacleBelief(MissMemory, FilterpyTracks):
         contact_distance: float | None = None,
         misses: MissModel | None = None,
         contact_radii: tuple[float, float] | None = None,
+        contact_noise: float | None = None,
     ) -> None:
         if not (is_integer(n_obstacles) and n_obstacles >= 0):
             raise ValueError(f"n_obstacles must be an integer >= 0, got {n_obstacles!r}")
@@ -134,6 +144,7 @@ class ObstacleBelief(MissMemory, FilterpyTracks):
         self.kalman = kalman
         self.contact_distance = contact_distance
         self.contact_radii = None if world is None else contact_radii
+        self.contact_noise = None if self.contact_radii is None else contact_noise
         self._robots: np.ndarray | None = None
         self._robots_then: np.ndarray | None = None
         self.manoeuvres = 0  # steps redone with the manoeuvre noise, since construction
@@ -179,7 +190,11 @@ class ObstacleBelief(MissMemory, FilterpyTracks):
             if cv or config.negative_information == "off"
             else MissModel.from_scenario(scenario, config.miss_floor, config.negative_information),
             contact_radii=(scenario.obstacle_radius, scenario.robot_radius)
-            if config.contacts == "push"
+            if config.contacts in ("push", "spread")
+            else None,
+            contact_noise=(0.25 if config.contact_spread is None else config.contact_spread)
+            * scenario.obstacle_max_speed
+            if config.contacts == "spread"
             else None,
         )
 
@@ -270,6 +285,13 @@ class ObstacleBelief(MissMemory, FilterpyTracks):
         x, P = self._step(x, P, q_vel)
         if self.contact_radii is not None:
             radius, robot_radius = self.contact_radii
+            if self.contact_noise:  # a contact's outcome is uncertain: its velocity spreads
+                touch = (
+                    batch.contact_probability if self.kalman == "batched" else contact_probability
+                )
+                pi = touch(x, P, robots, radius=radius, robot_radius=robot_radius, fixed=fixed)
+                P[:, 2, 2] += self.contact_noise**2 * pi
+                P[:, 3, 3] += self.contact_noise**2 * pi
             push = batch.pushed_apart if self.kalman == "batched" else pushed_apart
             x[:, :2] = push(x[:, :2], robots, radius=radius, robot_radius=robot_radius, fixed=fixed)
         return x, P

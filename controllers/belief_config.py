@@ -17,7 +17,7 @@ MODELS = ("reflect", "cv")
 ``"cv"`` is the paper's plain constant-velocity filter (§3.3)."""
 MISSES = ("always", "mean", "off")
 """How a missed track is conditioned (:attr:`BeliefConfig.negative_information`)."""
-CONTACTS = ("ignore", "push")
+CONTACTS = ("ignore", "push", "spread")
 """How the ``"reflect"`` belief treats contacts (:attr:`BeliefConfig.contacts`)."""
 KALMANS = ("batched", "filterpy")
 """How the belief runs its M filters: ``"batched"``, one numpy/numba step over all of
@@ -70,8 +70,15 @@ class BeliefConfig:
             with each other (:func:`controllers.motion.pushed_apart`): a contact blocks
             an obstacle's displacement and leaves its velocity, so the filter no longer
             reads a contact as a change of velocity; ``"ignore"``: the motion model
-            knows no contact (the default until 2026-12-25); ``None`` (default) becomes
-            ``"push"`` for ``"reflect"`` and ``"ignore"`` for ``"cv"``.
+            knows no contact (the default until 2026-12-25); ``"spread"``: ``"push"``,
+            and in each time update a track's velocity variance grows by
+            (``contact_spread`` · speed cap)² times its probability of a contact
+            (:func:`controllers.motion.contact_probability`), since a contact's outcome
+            (whether it happens, how far the disc slides) is uncertain; ``None``
+            (default) becomes ``"push"`` for ``"reflect"`` and ``"ignore"`` for ``"cv"``.
+        contact_spread: for ``contacts="spread"``, the velocity std a certain contact
+            adds, as a fraction of the obstacles' speed cap (what a contact can change
+            scales with how fast they go); ``None`` (default): 0.25.
         miss_floor: the least likelihood of a miss the belief gives a point it deems
             visible (in ``[0, 1]``): it judges occlusion from its own estimates of the
             other obstacles, so a point it deems visible may not be.
@@ -88,6 +95,7 @@ class BeliefConfig:
     negative_information: str = "always"
     miss_floor: float = 0.05
     contacts: str | None = None
+    contact_spread: float | None = None
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -101,13 +109,18 @@ class BeliefConfig:
             raise ValueError(
                 f"BeliefConfig contacts must be one of {CONTACTS}, got {self.contacts!r}"
             )
-        if self.contacts == "push" and self.model == "cv":
+        if self.contacts in ("push", "spread") and self.model == "cv":
             raise ValueError(
-                "BeliefConfig contacts='push' needs model='reflect' (the paper's cv filter "
-                "knows no walls and no contacts), got model='cv'"
+                f"BeliefConfig contacts={self.contacts!r} needs model='reflect' (the paper's "
+                "cv filter knows no walls and no contacts), got model='cv'"
             )
         if self.contacts is None:  # resolved, so that what is recorded says what ran
             object.__setattr__(self, "contacts", "ignore" if self.model == "cv" else "push")
+        if self.contact_spread is not None and self.contacts != "spread":
+            raise ValueError(
+                "BeliefConfig contact_spread is for contacts='spread', got contact_spread="
+                f"{self.contact_spread!r} with contacts={self.contacts!r}"
+            )
         if self.kalman not in KALMANS:
             raise ValueError(f"BeliefConfig kalman must be one of {KALMANS}, got {self.kalman!r}")
         for f in fields(self):

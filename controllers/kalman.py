@@ -166,6 +166,70 @@ def pushed_apart(
     )  # fmt: skip
 
 
+def contact_probability(
+    x: np.ndarray,
+    P: np.ndarray,
+    robots: np.ndarray | None,
+    *,
+    radius: float,
+    robot_radius: float,
+    fixed: np.ndarray | None = None,
+) -> np.ndarray:
+    """:func:`controllers.motion.contact_probability` (same arguments, same result to
+    1e-12), one compiled loop that skips pairs more than 9 σ apart (π < 1e-19)."""
+    none = np.empty((0, 2))
+    return _contact_kernel(
+        np.ascontiguousarray(np.asarray(x, dtype=float)[:, :2]),
+        np.ascontiguousarray(np.asarray(P, dtype=float)[:, :2, :2]),
+        none if robots is None else np.ascontiguousarray(robots, dtype=float).reshape(-1, 2),
+        none if fixed is None else np.ascontiguousarray(fixed, dtype=float).reshape(-1, 2),
+        float(radius), float(robot_radius),
+    )  # fmt: skip
+
+
+@njit(cache=True, fastmath=False)
+def _touch(gx, gy, cov_j, cov_k, scale_j, reach):
+    """Φ((reach − D)/σ), σ² = nᵀ(scale_j·Σ_j + Σ_k)n along n = g/D; 1 at D = 0."""
+    top = scale_j * (cov_j[0, 0] + cov_j[1, 1])  # ≥ σ²: the traces bound it
+    if cov_k is not None:
+        top += cov_k[0, 0] + cov_k[1, 1]
+    far = reach + 9.0 * math.sqrt(max(top, 1e-18))
+    if abs(gx) > far or abs(gy) > far:  # D > reach + 9 σ
+        return 0.0
+    d = math.hypot(gx, gy)
+    if d == 0.0:
+        return 1.0
+    nx, ny = gx / d, gy / d
+    var = scale_j * (nx * nx * cov_j[0, 0] + 2.0 * nx * ny * cov_j[0, 1] + ny * ny * cov_j[1, 1])
+    if cov_k is not None:
+        var += nx * nx * cov_k[0, 0] + 2.0 * nx * ny * cov_k[0, 1] + ny * ny * cov_k[1, 1]
+    z = (reach - d) / math.sqrt(max(var, 1e-18))
+    return 0.0 if z < -9.0 else _ndtr(z)
+
+
+@njit(cache=True, fastmath=False)
+def _contact_kernel(pos, cov, robots, fixed, radius, robot_radius):
+    m = pos.shape[0]
+    out = np.zeros(m)
+    for j in range(m):
+        if not (math.isfinite(pos[j, 0]) and math.isfinite(pos[j, 1])):
+            continue
+        best = 0.0
+        for k in range(m):
+            if k != j and math.isfinite(pos[k, 0]) and math.isfinite(pos[k, 1]):
+                p = _touch(pos[j, 0] - pos[k, 0], pos[j, 1] - pos[k, 1], cov[j], cov[k], 1.0,
+                           2.0 * radius)  # fmt: skip
+                best = max(best, p)
+        for others, reach, scale in ((robots, radius + robot_radius, 1.0),
+                                     (fixed, 2.0 * radius, 2.0)):  # fmt: skip
+            for c in range(others.shape[0]):
+                gx, gy = pos[j, 0] - others[c, 0], pos[j, 1] - others[c, 1]
+                if math.isfinite(gx) and math.isfinite(gy):
+                    best = max(best, _touch(gx, gy, cov[j], None, scale, reach))
+        out[j] = best
+    return out
+
+
 @njit(cache=True, fastmath=False)
 def _split(v):
     """Dekker's split of v into a high and a low half (Veltkamp's constant 2²⁷ + 1)."""

@@ -112,6 +112,49 @@ def pushed_apart(
     return out
 
 
+def contact_probability(
+    x: np.ndarray,
+    P: np.ndarray,
+    robots: np.ndarray | None,
+    *,
+    radius: float,
+    robot_radius: float,
+    fixed: np.ndarray | None = None,
+) -> np.ndarray:
+    """π_c (M,): per track, the largest probability that it touches another disc now,
+    under x (M, 4) and P (M, 4, 4): of track j and track k, Φ((2·R_obs − D)/σ) with D
+    the distance of their means and σ² = nᵀ(Σ_j + Σ_k)n along the line n between them;
+    of a robot (K, 2; known exactly), Φ((R_obs + R_robot − D)/σ), σ² = nᵀΣ_j n; of one of
+    ``fixed`` (other tracks' means, their Σ taken as Σ_j), σ² = 2·nᵀΣ_j n. Means that
+    coincide touch for certain; a NaN row (no track) touches nothing."""
+    pos, cov = np.asarray(x, dtype=float)[:, :2], np.asarray(P, dtype=float)[:, :2, :2]
+    out = np.zeros(len(pos))
+    if not len(pos):
+        return out
+    gaps = [(pos, 2.0 * radius, "tracks")]
+    gaps += [(np.asarray(o, dtype=float).reshape(-1, 2), reach, kind)
+             for o, reach, kind in ((robots, radius + robot_radius, "robots"),
+                                    (fixed, 2.0 * radius, "fixed")) if o is not None]  # fmt: skip
+    for others, reach, kind in gaps:
+        if not len(others):
+            continue
+        g = pos[:, None, :] - others[None, :, :]  # (M, K, 2)
+        d = np.hypot(g[..., 0], g[..., 1])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            n = g / d[..., None]
+            var = np.einsum("mki,mij,mkj->mk", n, cov, n)
+            if kind == "tracks":
+                var = var + np.einsum("mki,kij,mkj->mk", n, cov, n)
+            elif kind == "fixed":
+                var = 2.0 * var
+            p = ndtr((reach - d) / np.sqrt(np.maximum(var, 1e-18)))
+        p = np.where(d == 0.0, 1.0, p)
+        if kind == "tracks":
+            np.fill_diagonal(p, 0.0)
+        out = np.fmax(out, np.nan_to_num(p, nan=0.0).max(axis=1))
+    return out
+
+
 def reflected_step(
     x: np.ndarray,
     P: np.ndarray,

@@ -109,7 +109,7 @@ def test_the_push_is_the_same_in_the_filterpy_reference_and_under_latency():
 def test_an_unknown_contact_model_is_refused_with_the_value():
     with pytest.raises(
         ValueError,
-        match=r"^BeliefConfig contacts must be one of \('ignore', 'push'\), got 'bounce'$",
+        match=r"^BeliefConfig contacts must be one of \('ignore', 'push', 'spread'\), got 'bounce'$",
     ):
         BeliefConfig(contacts="bounce")
     with pytest.raises(ValueError, match=r"^BeliefConfig contacts='push' needs model='reflect'"):

@@ -63,7 +63,7 @@ class FeatureConfig:
         filter (``model="cv"``), which the shipped checkpoint was trained with. A
         checkpoint's belief without a ``model`` (written before there were models) is
         that filter too. It knows no contacts (the batched training path has no
-        contact model): ``"push"`` is refused, and in a mapping ``contacts`` unset
+        contact model): ``"push"`` and ``"spread"`` are refused, and in a mapping ``contacts`` unset
         means ``"ignore"``.
     version: the layout's version (:data:`FEATURE_VERSIONS`); a checkpoint written
         before versions existed has version 1, the layout it was trained on.
@@ -101,11 +101,12 @@ class FeatureConfig:
             object.__setattr__(self, "belief", BeliefConfig(**fields))
         if not isinstance(self.belief, BeliefConfig):
             raise ValueError(f"belief must be a BeliefConfig, got {self.belief!r}")
-        if self.belief.contacts == "push":
+        if self.belief.contacts != "ignore":
+            default = ' (the "reflect" default)' if self.belief.contacts == "push" else ""
             raise ValueError(
                 "the features' belief has no contact model (the batched training path, "
-                "baselines/ppo/batch_belief.py, has none): got belief contacts='push' "
-                '(the "reflect" default); give it contacts="ignore"'
+                "baselines/ppo/batch_belief.py, has none): got belief "
+                f'contacts={self.belief.contacts!r}{default}; give it contacts="ignore"'
             )
 
     @property
