@@ -119,6 +119,7 @@ class ObstacleBelief(MissMemory, FilterpyTracks):
             "velocity_noise": velocity_noise,
             "initial_speed_std": initial_speed_std,
             "manoeuvre_noise": manoeuvre_noise,
+            **({} if contact_noise is None else {"contact_noise": contact_noise}),
         }
         for key, value in named.items():
             if not _non_negative(value):
@@ -192,10 +193,9 @@ class ObstacleBelief(MissMemory, FilterpyTracks):
             contact_radii=(scenario.obstacle_radius, scenario.robot_radius)
             if config.contacts in ("push", "spread")
             else None,
-            contact_noise=(0.25 if config.contact_spread is None else config.contact_spread)
-            * scenario.obstacle_max_speed
-            if config.contacts == "spread"
-            else None,
+            contact_noise=None
+            if config.contact_spread is None
+            else config.contact_spread * scenario.obstacle_max_speed,
         )
 
     @property
@@ -276,16 +276,19 @@ class ObstacleBelief(MissMemory, FilterpyTracks):
         q_vel: float | np.ndarray,
         robots: np.ndarray | None = None,
         fixed: np.ndarray | None = None,
+        spread: bool = True,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One time update of (K, 4) means and (K, 4, 4) covariances; with contacts, the
         means pushed apart, off ``robots`` (K', 2) and off ``fixed`` (other tracks'
-        positions, held where they are): :func:`controllers.motion.pushed_apart`."""
+        positions, held where they are): :func:`controllers.motion.pushed_apart`; with
+        ``contact_noise`` and ``spread``, the velocity variances widened first by the
+        probability of a contact (the horizon's predictions pass ``spread=False``)."""
         if self.world is None:
             return batch.predict(x, P, self.F, self.Q)
         x, P = self._step(x, P, q_vel)
         if self.contact_radii is not None:
             radius, robot_radius = self.contact_radii
-            if self.contact_noise:  # a contact's outcome is uncertain: its velocity spreads
+            if spread and self.contact_noise:  # a contact's outcome is uncertain: it spreads
                 touch = (
                     batch.contact_probability if self.kalman == "batched" else contact_probability
                 )
@@ -445,6 +448,6 @@ class ObstacleBelief(MissMemory, FilterpyTracks):
         means = np.empty((horizon, self.n_obstacles, 2))
         covs = np.empty((horizon, self.n_obstacles, 2, 2))
         for i in range(horizon):  # with contacts: the tracks push each other, no robots
-            x, P = self._prior(x, P, self.velocity_noise)
+            x, P = self._prior(x, P, self.velocity_noise, spread=False)  # as the compiled one
             means[i], covs[i] = x[:, :2], P[:, :2, :2]
         return means, covs

@@ -78,7 +78,8 @@ class BeliefConfig:
             (default) becomes ``"push"`` for ``"reflect"`` and ``"ignore"`` for ``"cv"``.
         contact_spread: for ``contacts="spread"``, the velocity std a certain contact
             adds, as a fraction of the obstacles' speed cap (what a contact can change
-            scales with how fast they go); ``None`` (default): 0.25.
+            scales with how fast they go); ``None`` (default) becomes 0.25 with
+            ``"spread"``.
         miss_floor: the least likelihood of a miss the belief gives a point it deems
             visible (in ``[0, 1]``): it judges occlusion from its own estimates of the
             other obstacles, so a point it deems visible may not be.
@@ -121,6 +122,8 @@ class BeliefConfig:
                 "BeliefConfig contact_spread is for contacts='spread', got contact_spread="
                 f"{self.contact_spread!r} with contacts={self.contacts!r}"
             )
+        if self.contacts == "spread" and self.contact_spread is None:  # recorded as it ran
+            object.__setattr__(self, "contact_spread", 0.25)
         if self.kalman not in KALMANS:
             raise ValueError(f"BeliefConfig kalman must be one of {KALMANS}, got {self.kalman!r}")
         for f in fields(self):

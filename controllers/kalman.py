@@ -7,7 +7,8 @@ arrays. Here the same arithmetic runs over the stacked states x (M, n), P (M, n,
 z (M, k): filterpy's ``predict()`` and ``update(z)`` as numpy expressions in
 filterpy's order (:func:`predict`, :func:`update`), and
 :func:`controllers.motion.reflected_step` as one compiled loop
-(:func:`reflected_step`). The references stay: ``tests/test_kalman.py`` checks these
+(:func:`reflected_step`), as are the contact model's :func:`pushed_apart` and
+:func:`contact_probability`. The references stay: ``tests/test_kalman.py`` checks these
 equal to ``filterpy.kalman.KalmanFilter`` and to ``motion.reflected_step`` to 1e-12,
 and ``BeliefConfig(kalman="filterpy")`` runs the belief on them.
 """
@@ -176,7 +177,7 @@ def contact_probability(
     fixed: np.ndarray | None = None,
 ) -> np.ndarray:
     """:func:`controllers.motion.contact_probability` (same arguments, same result to
-    1e-12), one compiled loop that skips pairs more than 9 σ apart (π < 1e-19)."""
+    1e-12), one compiled loop that skips pairs more than 9 σ apart (π < Φ(−9) ≈ 1.1e-19)."""
     none = np.empty((0, 2))
     return _contact_kernel(
         np.ascontiguousarray(np.asarray(x, dtype=float)[:, :2]),

@@ -121,7 +121,8 @@ def contact_probability(
     robot_radius: float,
     fixed: np.ndarray | None = None,
 ) -> np.ndarray:
-    """π_c (M,): per track, the largest probability that it touches another disc now,
+    """π_c (M,): per track, the largest probability that it touches another disc now
+    (each taken along the line between the two means, a 1-D approximation),
     under x (M, 4) and P (M, 4, 4): of track j and track k, Φ((2·R_obs − D)/σ) with D
     the distance of their means and σ² = nᵀ(Σ_j + Σ_k)n along the line n between them;
     of a robot (K, 2; known exactly), Φ((R_obs + R_robot − D)/σ), σ² = nᵀΣ_j n; of one of

@@ -52,6 +52,16 @@ def test_a_robot_counts_with_the_tracks_spread_alone_and_fixed_means_with_twice_
     np.testing.assert_allclose(both, [max(norm.cdf(-0.1 / 0.2), norm.cdf(0.1 / math.sqrt(0.02)))])
 
 
+def test_a_correlated_covariance_is_taken_along_the_line_between_the_means():
+    # along n = (1, 1)/√2: nᵀΣn = (Σxx + 2Σxy + Σyy)/2 = (0.02 + 0.02 + 0.02)/2 = 0.03
+    x = state([2.0, 2.0])
+    P = covariance(1, 0.02, 0.02)
+    P[0, 0, 1] = P[0, 1, 0] = 0.01
+    robot = np.array([[2.0 + 0.5, 2.0 + 0.5]])  # 0.7071 m away, reach 0.6
+    expected = norm.cdf((0.6 - math.sqrt(0.5)) / math.sqrt(0.03))
+    np.testing.assert_allclose(contact_probability(x, P, robot, **RADII), [expected], rtol=1e-12)
+
+
 def test_coinciding_means_touch_for_certain_and_an_untracked_row_touches_nothing():
     x = state([3.0, 3.0], [3.0, 3.0], [np.nan, np.nan])
     got = contact_probability(x, covariance(3, 0.01, 0.01), None, **RADII)
@@ -64,7 +74,7 @@ def beliefs(contacts):
     return ObstacleBelief.from_scenario(scenario, BeliefConfig(contacts=contacts))
 
 
-def test_spread_adds_manoeuvre_noise_squared_times_the_contact_probability():
+def test_spread_adds_the_contact_noise_squared_times_the_contact_probability():
     push, spread = beliefs("push"), beliefs("spread")
     assert spread.contact_noise == 0.25 * 0.6 and push.contact_noise is None  # of the cap
     assert spread.contact_radii == push.contact_radii == (0.35, 0.25)
@@ -101,6 +111,8 @@ def test_spread_needs_the_reflect_model_and_the_ppo_features_refuse_it():
     scenario = riskenv.scenarios.overridden(
         riskenv.scenarios.get("paper-5r4o"), {"obstacle_max_speed": 1.2}
     )
+    assert BeliefConfig(contacts="spread").contact_spread == 0.25  # recorded as it runs
+    assert BeliefConfig().contact_spread is None
     config = BeliefConfig(contacts="spread", contact_spread=0.5)
     assert ObstacleBelief.from_scenario(scenario, config).contact_noise == 0.6
     with pytest.raises(ValueError, match=r"^BeliefConfig contact_spread is for contacts='spread', "
@@ -146,9 +158,42 @@ def closing(contacts, kalman="batched"):
     return belief
 
 
+def test_the_compiled_skip_keeps_a_pair_just_inside_nine_sigma():
+    from controllers import kalman
+
+    # an anisotropic Σ (trace 0.0101, along the diagonal n: 0.00505 per track) and a pair
+    # on the diagonal 8.9 σ beyond contact: π = Φ(−8.9) ≈ 3e-19, kept, not skipped
+    sigma = math.sqrt(2 * 0.00505)
+    d = 0.7 + 8.9 * sigma
+    x = state([1.0, 1.0], [1.0 + d / math.sqrt(2), 1.0 + d / math.sqrt(2)])
+    P = covariance(2, 0.01, 0.0001)
+    ref = contact_probability(x, P, None, **RADII)
+    got = kalman.contact_probability(x, P, None, **RADII)
+    assert 0 < ref[0] < 1e-15
+    np.testing.assert_allclose(got, ref, rtol=1e-9)
+
+
 def test_spread_is_the_same_in_the_filterpy_reference():
     batched, reference = closing("spread"), closing("spread", "filterpy")
     np.testing.assert_allclose(reference.state, batched.state, atol=1e-9)
     np.testing.assert_allclose(reference.state_covariance, batched.state_covariance, atol=1e-9)
     pushed = closing("push").state_covariance
     assert (batched.state_covariance[:2, 2:, 2:] > pushed[:2, 2:, 2:] + 1e-6).any()
+    # the predictions over the horizon are the push's in both paths, not widened
+    for belief in (batched, reference):
+        means, covs = belief.predict(10)
+        x, P = belief._now()
+        push_means, push_covs = batch_push_predict(belief, x, P)
+        np.testing.assert_allclose(means, push_means, atol=1e-9)
+        np.testing.assert_allclose(covs, push_covs, atol=1e-9)
+
+
+def batch_push_predict(belief, x, P):
+    from controllers import kalman
+
+    w = belief.world
+    return kalman.reflected_predict(
+        x, P, 10, dt=belief.dt, q_vel=belief.velocity_noise, q_pos=belief.position_noise,
+        workspace=np.asarray(w.workspace), radius=w.radius, max_speed=w.max_speed,
+        contact_radius=belief.contact_radii[0],
+    )  # fmt: skip
