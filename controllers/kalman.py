@@ -158,12 +158,9 @@ def pushed_apart(
 ) -> np.ndarray:
     """:func:`controllers.motion.pushed_apart` (same arguments, same result to 1e-12),
     one compiled loop."""
-    none = np.empty((0, 2))
     return _push_kernel(
-        np.array(positions, dtype=float),
-        none if robots is None else np.ascontiguousarray(robots, dtype=float).reshape(-1, 2),
-        none if fixed is None else np.ascontiguousarray(fixed, dtype=float).reshape(-1, 2),
-        float(radius), float(robot_radius),
+        np.array(positions, dtype=float), _points(robots), _points(fixed), float(radius),
+        float(robot_radius),
     )  # fmt: skip
 
 
@@ -178,14 +175,18 @@ def contact_probability(
 ) -> np.ndarray:
     """:func:`controllers.motion.contact_probability` (same arguments, same result to
     1e-12), one compiled loop that skips pairs more than 9 σ apart (π < Φ(−9) ≈ 1.1e-19)."""
-    none = np.empty((0, 2))
     return _contact_kernel(
         np.ascontiguousarray(np.asarray(x, dtype=float)[:, :2]),
         np.ascontiguousarray(np.asarray(P, dtype=float)[:, :2, :2]),
-        none if robots is None else np.ascontiguousarray(robots, dtype=float).reshape(-1, 2),
-        none if fixed is None else np.ascontiguousarray(fixed, dtype=float).reshape(-1, 2),
-        float(radius), float(robot_radius),
+        _points(robots), _points(fixed), float(radius), float(robot_radius),
     )  # fmt: skip
+
+
+def _points(points: np.ndarray | None) -> np.ndarray:
+    """Robots or held means as a contiguous (K, 2) array for the kernels; none: (0, 2)."""
+    if points is None:
+        return np.empty((0, 2))
+    return np.ascontiguousarray(points, dtype=float).reshape(-1, 2)
 
 
 @njit(cache=True, fastmath=False)

@@ -63,8 +63,8 @@ class FeatureConfig:
         filter (``model="cv"``), which the shipped checkpoint was trained with. A
         checkpoint's belief without a ``model`` (written before there were models) is
         that filter too. It knows no contacts (the batched training path has no
-        contact model): ``"push"`` and ``"spread"`` are refused, and in a mapping ``contacts`` unset
-        means ``"ignore"``.
+        contact model): ``"push"`` and ``"spread"`` are refused, and in a mapping
+        ``contacts`` unset means ``"ignore"``.
     version: the layout's version (:data:`FEATURE_VERSIONS`); a checkpoint written
         before versions existed has version 1, the layout it was trained on.
     """
