@@ -19,6 +19,11 @@ MISSES = ("always", "mean", "off")
 """How a missed track is conditioned (:attr:`BeliefConfig.negative_information`)."""
 CONTACTS = ("ignore", "push", "spread")
 """How the ``"reflect"`` belief treats contacts (:attr:`BeliefConfig.contacts`)."""
+
+CONTACT_SPREAD = 0.15
+"""The default :attr:`BeliefConfig.contact_spread`: chosen on tuning seeds (docs/sensing.md,
+"The spread of a contact's outcome") as the one value that keeps the presets' disc at
+α 0.90 under α + 0.02 and lifts the fast obstacles' ellipse over α − 0.01."""
 KALMANS = ("batched", "filterpy")
 """How the belief runs its M filters: ``"batched"``, one numpy/numba step over all of
 them (:mod:`controllers.kalman`); ``"filterpy"``, a ``KalmanFilter`` each (the
@@ -69,17 +74,19 @@ class BeliefConfig:
             as the physics does, every prediction over the horizon those of the means
             with each other (:func:`controllers.motion.pushed_apart`): a contact blocks
             an obstacle's displacement and leaves its velocity, so the filter no longer
-            reads a contact as a change of velocity; ``"ignore"``: the motion model
-            knows no contact (the default until 2026-12-25); ``"spread"``: ``"push"``,
-            and in each time update a track's velocity variance grows by
-            (``contact_spread`` · speed cap)² times its probability of a contact
+            reads a contact as a change of velocity; ``"spread"``: ``"push"``, and in
+            each time update a track's velocity variance grows by (``contact_spread`` ·
+            speed cap)² times its probability of a contact
             (:func:`controllers.motion.contact_probability`), since a contact's outcome
-            (whether it happens, how far the disc slides) is uncertain; ``None``
-            (default) becomes ``"push"`` for ``"reflect"`` and ``"ignore"`` for ``"cv"``.
+            (whether it happens, how far the disc slides) is uncertain; ``"ignore"``:
+            the motion model knows no contact. ``None`` (default) becomes ``"spread"``
+            for ``"reflect"`` and ``"ignore"`` for ``"cv"``. (``"ignore"`` was the
+            default before contacts were modelled, ``"push"`` before the spread; tables
+            measured with them name them in their commands.)
         contact_spread: for ``contacts="spread"``, the velocity std a certain contact
             adds, as a fraction of the obstacles' speed cap (what a contact can change
-            scales with how fast they go); ``None`` (default) becomes 0.25 with
-            ``"spread"``.
+            scales with how fast they go); ``None`` (default) becomes
+            ``CONTACT_SPREAD`` (0.15) with ``"spread"``.
         miss_floor: the least likelihood of a miss the belief gives a point it deems
             visible (in ``[0, 1]``): it judges occlusion from its own estimates of the
             other obstacles, so a point it deems visible may not be.
@@ -116,14 +123,14 @@ class BeliefConfig:
                 "cv filter knows no walls and no contacts), got model='cv'"
             )
         if self.contacts is None:  # resolved, so that what is recorded says what ran
-            object.__setattr__(self, "contacts", "ignore" if self.model == "cv" else "push")
+            object.__setattr__(self, "contacts", "ignore" if self.model == "cv" else "spread")
         if self.contact_spread is not None and self.contacts != "spread":
             raise ValueError(
                 "BeliefConfig contact_spread is for contacts='spread', got contact_spread="
                 f"{self.contact_spread!r} with contacts={self.contacts!r}"
             )
         if self.contacts == "spread" and self.contact_spread is None:  # recorded as it ran
-            object.__setattr__(self, "contact_spread", 0.25)
+            object.__setattr__(self, "contact_spread", CONTACT_SPREAD)
         if self.kalman not in KALMANS:
             raise ValueError(f"BeliefConfig kalman must be one of {KALMANS}, got {self.kalman!r}")
         for f in fields(self):

@@ -116,9 +116,9 @@ def test_an_unknown_contact_model_is_refused_with_the_value():
         BeliefConfig(model="cv", contacts="push")
 
 
-def test_push_is_the_reflect_default_and_cv_knows_no_contacts():
+def test_spread_is_the_reflect_default_and_cv_knows_no_contacts():
     # resolved when built, so that what a run records (policies.json) says what ran
-    assert BeliefConfig().contacts == "push"
+    assert BeliefConfig().contacts == "spread" and BeliefConfig().contact_spread == 0.15
     assert BeliefConfig(model="cv").contacts == "ignore"
     assert BeliefConfig(contacts="ignore").contacts == "ignore"
     scenario = riskenv.scenarios.get("paper-5r4o")
@@ -128,9 +128,10 @@ def test_push_is_the_reflect_default_and_cv_knows_no_contacts():
         is None
     )
     assert ObstacleBelief.from_scenario(scenario, BeliefConfig(model="cv")).contact_radii is None
-    # the default belief is the explicit "push" one, step for step
-    default, pushed = head_on(None), head_on("push")
-    np.testing.assert_array_equal(default[0].state, pushed[0].state)
+    # the default belief is the explicit "spread" one, step for step
+    default, spread = head_on(None), head_on("spread")
+    np.testing.assert_array_equal(default[0].state, spread[0].state)
+    np.testing.assert_array_equal(default[0].state_covariance, spread[0].state_covariance)
 
 
 def test_the_ppo_features_belief_knows_no_contacts():
@@ -139,7 +140,9 @@ def test_the_ppo_features_belief_knows_no_contacts():
     assert FeatureConfig().belief.contacts == "ignore"
     assert FeatureConfig(belief={"model": "reflect"}).belief.contacts == "ignore"
     assert FeatureConfig(belief=BeliefConfig(contacts="ignore")).belief.model == "reflect"
-    with pytest.raises(ValueError, match=r"features' belief has no contact model .*'push'"):
+    with pytest.raises(
+        ValueError, match=r"features' belief has no contact model .*'spread' \(the \"reflect\" default\)"
+    ):
         FeatureConfig(belief=BeliefConfig())
     with pytest.raises(ValueError, match=r"features' belief has no contact model .*'push'"):
         FeatureConfig(belief={"model": "reflect", "contacts": "push"})
@@ -184,7 +187,7 @@ def test_the_compiled_prediction_pushes_as_the_step_by_step_one():
 
 def test_a_resume_over_episodes_of_the_belief_before_is_refused(tmp_path, capsys):
     # a directory written before contacts existed records no contacts key: it is not
-    # read as the default, since the default is resolved ("push") when recorded
+    # read as the default, since the default is resolved ("spread") when recorded
     import json
 
     from riskenv.evaluate import main
@@ -194,7 +197,7 @@ def test_a_resume_over_episodes_of_the_belief_before_is_refused(tmp_path, capsys
     assert main([*args, "--out", out, "--quiet"]) == 0
     policies = tmp_path / "out" / "policies.json"
     rows = json.loads(policies.read_text())
-    assert rows["mpc"]["options"]["belief"]["contacts"] == "push"
+    assert rows["mpc"]["options"]["belief"]["contacts"] == "spread"
     del rows["mpc"]["options"]["belief"]["contacts"]
     policies.write_text(json.dumps(rows))
     with pytest.raises(SystemExit) as exit_:

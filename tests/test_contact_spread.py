@@ -76,7 +76,7 @@ def beliefs(contacts):
 
 def test_spread_adds_the_contact_noise_squared_times_the_contact_probability():
     push, spread = beliefs("push"), beliefs("spread")
-    assert spread.contact_noise == 0.25 * 0.6 and push.contact_noise is None  # of the cap
+    assert spread.contact_noise == 0.15 * 0.6 and push.contact_noise is None  # of the cap
     assert spread.contact_radii == push.contact_radii == (0.35, 0.25)
     x = state([2.0, 2.0], [2.75, 2.0], [5.0, 5.0], [8.0, 8.0])
     x[:, 2:] = [[0.5, 0.0], [-0.5, 0.0], [0.0, 0.3], [0.2, 0.2]]
@@ -89,8 +89,8 @@ def test_spread_adds_the_contact_noise_squared_times_the_contact_probability():
     pi = contact_probability(*stepped, robots, **RADII)
     assert pi[3] < 1e-20 and pi[2] > 0.01 and pi[0] > 0.5  # far, near the robot, closing in
     extra = P_spread - P_push
-    np.testing.assert_allclose(extra[:, 2, 2], 0.15**2 * pi, atol=1e-15)
-    np.testing.assert_allclose(extra[:, 3, 3], 0.15**2 * pi, atol=1e-15)
+    np.testing.assert_allclose(extra[:, 2, 2], 0.09**2 * pi, atol=1e-15)
+    np.testing.assert_allclose(extra[:, 3, 3], 0.09**2 * pi, atol=1e-15)
     extra[:, [2, 3], [2, 3]] = 0.0
     np.testing.assert_array_equal(extra, 0.0)
 
@@ -111,13 +111,14 @@ def test_spread_needs_the_reflect_model_and_the_ppo_features_refuse_it():
     scenario = riskenv.scenarios.overridden(
         riskenv.scenarios.get("paper-5r4o"), {"obstacle_max_speed": 1.2}
     )
-    assert BeliefConfig(contacts="spread").contact_spread == 0.25  # recorded as it runs
-    assert BeliefConfig().contact_spread is None
+    assert BeliefConfig(contacts="spread").contact_spread == 0.15  # recorded as it runs
+    assert BeliefConfig(contacts="push").contact_spread is None
     config = BeliefConfig(contacts="spread", contact_spread=0.5)
     assert ObstacleBelief.from_scenario(scenario, config).contact_noise == 0.6
     with pytest.raises(ValueError, match=r"^BeliefConfig contact_spread is for contacts='spread', "
                        r"got contact_spread=0.5 with contacts='push'$"):  # fmt: skip
-        BeliefConfig(contact_spread=0.5)
+        BeliefConfig(contacts="push", contact_spread=0.5)
+    assert BeliefConfig(contact_spread=0.5).contact_spread == 0.5  # the default is "spread"
     with pytest.raises(ValueError, match=r"^BeliefConfig contact_spread must be a number >= 0, "):
         BeliefConfig(contacts="spread", contact_spread=-1.0)
     with pytest.raises(ValueError, match=r"^BeliefConfig contacts='spread' needs model='reflect'"):

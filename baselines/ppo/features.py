@@ -96,13 +96,13 @@ class FeatureConfig:
                 raise ValueError(f"{key} must be a number > 0, got {value!r}")
         if isinstance(self.belief, Mapping):  # from a checkpoint's JSON, or a CLI option
             fields = {"model": "cv", **self.belief}
-            if fields.get("contacts") is None:  # not "push", the "reflect" default
+            if fields.get("contacts") is None:  # not "spread", the "reflect" default
                 fields["contacts"] = "ignore"
             object.__setattr__(self, "belief", BeliefConfig(**fields))
         if not isinstance(self.belief, BeliefConfig):
             raise ValueError(f"belief must be a BeliefConfig, got {self.belief!r}")
         if self.belief.contacts != "ignore":
-            default = ' (the "reflect" default)' if self.belief.contacts == "push" else ""
+            default = ' (the "reflect" default)' if self.belief.contacts == "spread" else ""
             raise ValueError(
                 "the features' belief has no contact model (the batched training path, "
                 "baselines/ppo/batch_belief.py, has none): got belief "
