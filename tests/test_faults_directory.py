@@ -11,7 +11,12 @@ import numpy as np
 import pytest
 
 from riskenv.evaluate import main, run
-from riskenv.evaluate.fingerprint import code_fingerprint, path_fingerprint
+from riskenv.evaluate.fingerprint import (
+    code_fingerprint,
+    packages_fingerprint,
+    path_fingerprint,
+    riskenv_packages,
+)
 from riskenv.results.dataset import DatasetError
 from riskenv.results.lock import DirectoryLocked, locked
 from riskenv.scenarios import get
@@ -151,6 +156,7 @@ def test_resume_refuses_rows_of_other_code_or_files_unless_forced(tmp_path, vers
     [row] = recorded.values()
     assert row["fingerprint"] == {
         "code": code_fingerprint(spec),
+        "riskenv": packages_fingerprint(riskenv_packages()),
         "weights": path_fingerprint(weights),
     }
     if change == "code":
@@ -165,6 +171,75 @@ def test_resume_refuses_rows_of_other_code_or_files_unless_forced(tmp_path, vers
     assert "--force-resume" in err and len(episodes(out)) == 1
     assert main([*argv, "--episodes", "2", "--force-resume"]) == 0
     assert len(episodes(out)) == 2
+
+
+HELPED = """import numpy as np
+from {package}.helper import speed
+class Driver:
+    def reset(self, env, seed=None):
+        pass
+    def act(self, observations):
+        return {{a: np.full(2, speed()) for a in observations}}
+"""
+
+
+@pytest.fixture
+def packaged(tmp_path, monkeypatch):
+    """A policy in a package of tmp_path whose speed comes from another module of it:
+    (spec, that module)."""
+    package = f"helped_{abs(hash(str(tmp_path))) % 10**8}"
+    (tmp_path / package).mkdir()
+    (tmp_path / package / "__init__.py").write_text("")
+    (tmp_path / package / "policy.py").write_text(HELPED.format(package=package))
+    helper = tmp_path / package / "helper.py"
+    helper.write_text("def speed():\n    return 0.0\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    yield f"{package}.policy:Driver", helper
+    for name in [n for n in sys.modules if n.partition(".")[0] == package]:
+        sys.modules.pop(name)
+
+
+def test_resume_refuses_rows_whose_policy_imports_changed_code(tmp_path, packaged, capsys):
+    # the policy's own file is the same; a module it imports is not
+    spec, helper = packaged
+    out = tmp_path / "o"
+    argv = ["--policy", spec, "--out", str(out), *SHORT]
+    assert main(argv) == 0
+    [row] = json.loads((out / "policies.json").read_text()).values()
+    package = spec.partition(".")[0]
+    assert set(row["fingerprint"]) == {"code", "riskenv", "package"}
+    assert row["fingerprint"]["package"] == packages_fingerprint([package])
+    (helper.parent / "__pycache__").mkdir(exist_ok=True)
+    (helper.parent / "__pycache__" / "helper.pyc").write_bytes(b"a cache is not code")
+    assert packages_fingerprint([package]) == row["fingerprint"]["package"]
+    helper.write_text("def speed():\n    return 0.5\n")
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        main([*argv, "--episodes", "2", "--resume"])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and "made by other code or files (fingerprint.package=" in err
+    assert len(episodes(out)) == 1
+
+
+def test_a_row_fingerprinted_before_riskenv_was_resumes_on_its_file_alone(tmp_path, versioned):
+    # policies.json of an older riskenv records only "code" (and options' files)
+    spec, _, weights = versioned
+    out = tmp_path / "o"
+    argv = ["--policy", spec, "--option", f"weights={weights}", "--out", str(out), *SHORT]
+    assert main(argv) == 0
+    recorded = json.loads((out / "policies.json").read_text())
+    [row] = recorded.values()
+    del row["fingerprint"]["riskenv"]
+    (out / "policies.json").write_text(json.dumps(recorded))
+    assert main([*argv, "--episodes", "2", "--resume"]) == 0
+    assert len(episodes(out)) == 2
+
+
+def test_riskenv_is_fingerprinted_as_the_three_packages_it_installs():
+    assert riskenv_packages() == ("baselines", "controllers", "riskenv")
+    assert packages_fingerprint(["no_such_package_here"]) is None
+    both = packages_fingerprint(["controllers", "riskenv"])
+    assert both.startswith("sha256:") and both != packages_fingerprint(["riskenv"])
 
 
 def test_path_fingerprint_follows_the_contents_of_a_directory(tmp_path):
