@@ -87,6 +87,27 @@ def test_bad_look_ahead_settings_are_refused_with_the_value():
         CommandShield(obstacles=2)
 
 
+def test_ppo_takes_a_belief_for_the_shields_look_ahead_and_refuses_one_it_would_not_use():
+    from controllers.belief import BeliefConfig
+    from riskenv.envs import registry
+
+    pushed = registry.make("ppo", shield=True, shield_belief={"contacts": "push"})
+    assert pushed._shield.obstacles.belief == BeliefConfig(contacts="push")
+    assert pushed._shield.obstacles.belief.contact_spread is None
+    default = registry.make("ppo", shield=True)._shield.obstacles.belief
+    assert default == BeliefConfig() and default.contacts == "spread"
+    for shield, look in ((False, True), (True, False)):
+        with pytest.raises(
+            ValueError,
+            match=rf"^shield_belief is the belief of the shield's obstacle look-ahead, so it "
+            rf"needs shield=True and shield_obstacles=True; got shield={shield}, "
+            rf"shield_obstacles={look}$",
+        ):
+            registry.make("ppo", shield=shield, shield_obstacles=look, shield_belief={})
+    with pytest.raises(ValueError, match=r"^shield obstacles belief: unknown field\(s\) 'push'"):
+        registry.make("ppo", shield=True, shield_belief={"push": True})
+
+
 def test_ppo_and_the_shielded_policy_take_the_look_ahead_settings_and_refuse_bad_ones():
     from controllers.shield import ShieldedPolicy
     from riskenv.envs import registry

@@ -10,8 +10,9 @@ stable-baselines3's ``predict`` does (and again after the rotation to world axes
 With ``shield=True`` every command then passes the hard check of the ``mpc`` policy
 (:class:`controllers.shield.Shield`), which fails a command that would bring two
 robots into contact or a robot past a wall, and, unless ``shield_obstacles=False``, the
-obstacle look-ahead on the ``mpc`` policy's belief (:mod:`controllers.obstacle_check`),
-which fails one that runs into an obstacle's predicted path. A command that passes is
+obstacle look-ahead on the ``mpc`` policy's belief (:mod:`controllers.obstacle_check`;
+another with ``shield_belief``), which fails one that runs into an obstacle's predicted
+path. A command that passes is
 unchanged; one that fails is replaced by the nearest candidate that passes (scaled
 down, stopped or turned; without the look-ahead: scaled down or stopped).
 
@@ -34,6 +35,7 @@ import torch
 
 from baselines.ppo import checkpoint as checkpoints
 from baselines.ppo.features import FeatureEncoder
+from controllers.belief import BeliefConfig
 from controllers.obstacle_check import ObstacleCheckConfig
 from controllers.shield import CommandShield
 from riskenv import RiskNavEnv
@@ -51,9 +53,12 @@ class PPOPolicy:
         shield_obstacles: with ``shield``, also the obstacle look-ahead
             (:mod:`controllers.obstacle_check`, default settings); ``False``: robots and
             walls only.
+        shield_belief: with the look-ahead, its belief: a :class:`BeliefConfig` or a
+            mapping of its fields (``--option 'shield_belief={contacts="push"}'``);
+            ``None`` (default): the ``mpc`` policy's default belief.
     """
 
-    OPTIONS = ("checkpoint", "deterministic", "shield", "shield_obstacles")
+    OPTIONS = ("checkpoint", "deterministic", "shield", "shield_obstacles", "shield_belief")
 
     def __init__(
         self,
@@ -61,6 +66,7 @@ class PPOPolicy:
         deterministic: bool = True,
         shield: bool = False,
         shield_obstacles: bool = True,
+        shield_belief: BeliefConfig | Mapping[str, Any] | None = None,
     ) -> None:
         if not isinstance(deterministic, bool):
             raise ValueError(f"deterministic must be True or False, got {deterministic!r}")
@@ -68,7 +74,16 @@ class PPOPolicy:
             raise ValueError(f"shield must be True or False, got {shield!r}")
         if not isinstance(shield_obstacles, bool):
             raise ValueError(f"shield_obstacles must be True or False, got {shield_obstacles!r}")
-        look = ObstacleCheckConfig(enabled=shield_obstacles)
+        if shield_belief is not None and not (shield and shield_obstacles):
+            raise ValueError(
+                "shield_belief is the belief of the shield's obstacle look-ahead, so it "
+                f"needs shield=True and shield_obstacles=True; got shield={shield!r}, "
+                f"shield_obstacles={shield_obstacles!r}"
+            )
+        look = ObstacleCheckConfig(
+            enabled=shield_obstacles,
+            belief=BeliefConfig() if shield_belief is None else shield_belief,
+        )
         self._shield = CommandShield(obstacles=look) if shield else None
         torch.set_num_threads(1)  # the module doc says why
         path = checkpoints.shipped() if checkpoint is None else checkpoint
