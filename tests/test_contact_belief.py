@@ -128,10 +128,18 @@ def test_spread_is_the_reflect_default_and_cv_knows_no_contacts():
         is None
     )
     assert ObstacleBelief.from_scenario(scenario, BeliefConfig(model="cv")).contact_radii is None
-    # the default belief is the explicit "spread" one, step for step
-    default, spread = head_on(None), head_on("spread")
-    np.testing.assert_array_equal(default[0].state, spread[0].state)
-    np.testing.assert_array_equal(default[0].state_covariance, spread[0].state_covariance)
+    # the default belief is the explicit "spread" one, and not the push: two tracks
+    # about to touch (π_c > 0.5), one time update each
+    x = np.array([[2.0, 2.0, 0.5, 0.0], [2.75, 2.0, -0.5, 0.0]])
+    P = np.tile(np.diag([0.02, 0.02, 0.02, 0.02]), (2, 1, 1))
+    priors = {
+        c: ObstacleBelief.from_scenario(scenario, BeliefConfig(contacts=c))._prior(
+            x.copy(), P.copy(), 0.02
+        )
+        for c in (None, "spread", "push")
+    }
+    np.testing.assert_array_equal(priors[None][1], priors["spread"][1])
+    assert (priors[None][1][:, 2, 2] > priors["push"][1][:, 2, 2] + 1e-3).all()
 
 
 def test_the_ppo_features_belief_knows_no_contacts():
@@ -141,7 +149,8 @@ def test_the_ppo_features_belief_knows_no_contacts():
     assert FeatureConfig(belief={"model": "reflect"}).belief.contacts == "ignore"
     assert FeatureConfig(belief=BeliefConfig(contacts="ignore")).belief.model == "reflect"
     with pytest.raises(
-        ValueError, match=r"features' belief has no contact model .*'spread' \(the \"reflect\" default\)"
+        ValueError,
+        match=r"features' belief has no contact model .*'spread' \(the \"reflect\" default\)",
     ):
         FeatureConfig(belief=BeliefConfig())
     with pytest.raises(ValueError, match=r"features' belief has no contact model .*'push'"):
@@ -203,4 +212,4 @@ def test_a_resume_over_episodes_of_the_belief_before_is_refused(tmp_path, capsys
     with pytest.raises(SystemExit) as exit_:
         main([*args, "--episodes", "2", "--out", out, "--resume", "--quiet"])
     assert exit_.value.code == 2
-    assert "options.belief.contacts=None there, 'push' now" in capsys.readouterr().err
+    assert "options.belief.contacts=None there, 'spread' now" in capsys.readouterr().err

@@ -12,7 +12,9 @@ import pytest
 
 from riskenv.evaluate import main, run
 from riskenv.evaluate.fingerprint import (
+    SOURCES,
     code_fingerprint,
+    fingerprint,
     packages_fingerprint,
     path_fingerprint,
     riskenv_packages,
@@ -208,17 +210,20 @@ def test_resume_refuses_rows_whose_policy_imports_changed_code(tmp_path, package
     [row] = json.loads((out / "policies.json").read_text()).values()
     package = spec.partition(".")[0]
     assert set(row["fingerprint"]) == {"code", "riskenv", "package"}
-    assert row["fingerprint"]["package"] == packages_fingerprint([package])
+    assert row["fingerprint"]["package"] == packages_fingerprint([package], SOURCES)
     (helper.parent / "__pycache__").mkdir(exist_ok=True)
     (helper.parent / "__pycache__" / "helper.pyc").write_bytes(b"a cache is not code")
-    assert packages_fingerprint([package]) == row["fingerprint"]["package"]
+    (helper.parent / ".helper.py.swp").write_bytes(b"nor is an editor's file")
+    (helper.parent / "notes.txt").write_text("nor are data: only sources count here")
+    assert packages_fingerprint([package], SOURCES) == row["fingerprint"]["package"]
+    assert main([*argv, "--episodes", "2", "--resume"]) == 0  # so it still resumes
     helper.write_text("def speed():\n    return 0.5\n")
     capsys.readouterr()
     with pytest.raises(SystemExit) as stop:
         main([*argv, "--episodes", "2", "--resume"])
     err = capsys.readouterr().err
     assert stop.value.code == 2 and "made by other code or files (fingerprint.package=" in err
-    assert len(episodes(out)) == 1
+    assert len(episodes(out)) == 2
 
 
 def test_a_row_fingerprinted_before_riskenv_was_resumes_on_its_file_alone(tmp_path, versioned):
@@ -233,6 +238,36 @@ def test_a_row_fingerprinted_before_riskenv_was_resumes_on_its_file_alone(tmp_pa
     (out / "policies.json").write_text(json.dumps(recorded))
     assert main([*argv, "--episodes", "2", "--resume"]) == 0
     assert len(episodes(out)) == 2
+
+
+def test_a_wrapped_policy_is_fingerprinted_and_a_run_inside_a_package_is_left_out(
+    tmp_path, packaged
+):
+    spec, helper = packaged
+    package = spec.partition(".")[0]
+    shielded = fingerprint("controllers.shield:ShieldedPolicy", {"policy": spec})
+    assert shielded["policy.code"] == code_fingerprint(spec)
+    assert shielded["policy.package"] == packages_fingerprint([package], SOURCES)
+    assert "policy.code" not in fingerprint("rvo", {"policy": "no such policy"})
+    before = packages_fingerprint([package])  # every file, as riskenv's own are hashed
+    run = helper.parent / "runs" / "o"
+    run.mkdir(parents=True)
+    (run / "episodes.csv").write_text("policy,seed\n")
+    assert packages_fingerprint([package], skip=run) == before
+    assert packages_fingerprint([package]) != before
+
+
+def test_a_namespace_package_gives_no_package_fingerprint(tmp_path, monkeypatch):
+    # a folder of modules without __init__.py: only the policy's own file is hashed
+    folder = tmp_path / f"loose_{abs(hash(str(tmp_path))) % 10**8}"
+    folder.mkdir()
+    (folder / "pol.py").write_text(POLICY.format(note="loose"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert packages_fingerprint([folder.name]) is None
+    found = fingerprint(f"{folder.name}.pol:Driver", {})
+    assert set(found) == {"code", "riskenv"}
+    sys.modules.pop(f"{folder.name}.pol", None)
+    sys.modules.pop(folder.name, None)
 
 
 def test_riskenv_is_fingerprinted_as_the_three_packages_it_installs():

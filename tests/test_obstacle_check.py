@@ -104,8 +104,14 @@ def test_ppo_takes_a_belief_for_the_shields_look_ahead_and_refuses_one_it_would_
             rf"shield_obstacles={look}$",
         ):
             registry.make("ppo", shield=shield, shield_obstacles=look, shield_belief={})
-    with pytest.raises(ValueError, match=r"^shield obstacles belief: unknown field\(s\) 'push'"):
+    with pytest.raises(
+        ValueError, match=r"^ppo shield_belief: the shield belief: unknown field\(s\) 'push'"
+    ):
         registry.make("ppo", shield=True, shield_belief={"push": True})
+    # recorded as it runs (policies.json): the look-ahead's belief resolved
+    assert pushed.config.shield_belief == BeliefConfig(contacts="push")
+    assert registry.make("ppo").config.shield_belief is None
+    assert registry.make("ppo", shield=True, shield_obstacles=False).config.shield_belief is None
 
 
 def test_ppo_and_the_shielded_policy_take_the_look_ahead_settings_and_refuse_bad_ones():

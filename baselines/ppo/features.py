@@ -94,7 +94,8 @@ class FeatureConfig:
             value = getattr(self, key)
             if not (is_number(value) and value > 0):
                 raise ValueError(f"{key} must be a number > 0, got {value!r}")
-        if isinstance(self.belief, Mapping):  # from a checkpoint's JSON, or a CLI option
+        given = isinstance(self.belief, Mapping)  # its contacts, if any, were written out
+        if given:  # from a checkpoint's JSON, or a CLI option
             fields = {"model": "cv", **self.belief}
             if fields.get("contacts") is None:  # not "spread", the "reflect" default
                 fields["contacts"] = "ignore"
@@ -102,7 +103,8 @@ class FeatureConfig:
         if not isinstance(self.belief, BeliefConfig):
             raise ValueError(f"belief must be a BeliefConfig, got {self.belief!r}")
         if self.belief.contacts != "ignore":
-            default = ' (the "reflect" default)' if self.belief.contacts == "spread" else ""
+            unset = BeliefConfig(model="reflect", kalman=self.belief.kalman)
+            default = ' (the "reflect" default)' if not given and self.belief == unset else ""
             raise ValueError(
                 "the features' belief has no contact model (the batched training path, "
                 "baselines/ppo/batch_belief.py, has none): got belief "

@@ -28,6 +28,7 @@ import math
 import os
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -35,10 +36,22 @@ import torch
 
 from baselines.ppo import checkpoint as checkpoints
 from baselines.ppo.features import FeatureEncoder
-from controllers.belief import BeliefConfig
+from controllers.belief import BeliefConfig, belief_config
 from controllers.obstacle_check import ObstacleCheckConfig
 from controllers.shield import CommandShield
 from riskenv import RiskNavEnv
+
+
+@dataclass(frozen=True)
+class PPOSettings:
+    """How a :class:`PPOPolicy` acts, as ``policies.json`` records it (the checkpoint is
+    recorded as given, and fingerprinted): the options, with the look-ahead's belief
+    resolved (``None`` without the look-ahead), so that a run records what ran."""
+
+    deterministic: bool
+    shield: bool
+    shield_obstacles: bool
+    shield_belief: BeliefConfig | None
 
 
 class PPOPolicy:
@@ -82,9 +95,14 @@ class PPOPolicy:
             )
         look = ObstacleCheckConfig(
             enabled=shield_obstacles,
-            belief=BeliefConfig() if shield_belief is None else shield_belief,
+            belief=BeliefConfig()
+            if shield_belief is None
+            else belief_config(shield_belief, "ppo shield_belief: the shield"),
         )
         self._shield = CommandShield(obstacles=look) if shield else None
+        looks = shield and shield_obstacles
+        self.config = PPOSettings(deterministic, shield, shield_obstacles,
+                                  look.belief if looks else None)  # fmt: skip
         torch.set_num_threads(1)  # the module doc says why
         path = checkpoints.shipped() if checkpoint is None else checkpoint
         self.checkpoint = checkpoints.load_shared(path)

@@ -195,7 +195,7 @@ def _measure(
     if out is not None:
         described = grid.describe()
         record_scenarios(out, described["scenarios"], resume, force)
-        record_policies(out, config.policy_definitions(), resume, force)
+        record_policies(out, config.policy_definitions(out), resume, force)
         log = EpisodeLog(out / "episodes.csv", resume)
 
     def add(outcome: EpisodeOutcome) -> None:

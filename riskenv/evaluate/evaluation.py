@@ -7,6 +7,7 @@ import numbers
 import os
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import MISSING, dataclass, field, fields
+from pathlib import Path
 from typing import Any
 
 from riskenv.backends.alarm import time_limit
@@ -199,9 +200,11 @@ class Evaluation:
         """The tasks of :meth:`tasks`, one at a time."""
         return self.grid().iter_tasks(self.render_mode)
 
-    def policy_definitions(self) -> dict[str, dict[str, Any]]:
-        """{row name: {"policy": name, "options": resolved options}} of every policy
-        row, what ``--resume`` checks (:func:`riskenv.evaluate.arguments.plain_options`)."""
+    def policy_definitions(self, out: Path | None = None) -> dict[str, dict[str, Any]]:
+        """{row name: {"policy": name, "options": resolved options, "fingerprint": …}} of
+        every policy row, what ``--resume`` checks
+        (:func:`riskenv.evaluate.arguments.plain_options`); ``out``, the run's directory,
+        is left out of the fingerprints."""
         grid = self.grid()
         first = grid.alphas[0]
         definitions = {}
@@ -214,6 +217,6 @@ class Evaluation:
             definitions[entry.label] = {
                 "policy": entry.name,
                 "options": plain_options(dict(resolved)),
-                "fingerprint": fingerprint(entry.name, dict(resolved)),
+                "fingerprint": fingerprint(entry.name, dict(resolved), out),
             }
         return definitions

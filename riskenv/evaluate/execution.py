@@ -188,7 +188,7 @@ def _execute(
     described = grid.describe()
     if out is not None:
         record_scenarios(out, described["scenarios"], resume, force)
-        record_policies(out, config.policy_definitions(), resume, force)
+        record_policies(out, config.policy_definitions(out), resume, force)
     log = EpisodeLog(out / "episodes.csv", resume) if out is not None else None
     place = grid.placer()
     try:
