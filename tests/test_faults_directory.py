@@ -147,15 +147,22 @@ def versioned(tmp_path, monkeypatch):
     sys.modules.pop(module.stem, None)
 
 
-@pytest.mark.parametrize("change", ["code", "weights"])
-def test_resume_refuses_rows_of_other_code_or_files_unless_forced(tmp_path, versioned, change,
-                                                                  capsys):  # fmt: skip
-    spec, module, weights = versioned
+def weighted_run(tmp_path, spec, weights):
+    """One short run of ``spec`` taking ``weights`` into tmp_path/o: (out, its argv, the
+    policies.json read back, its one row)."""
     out = tmp_path / "o"
     argv = ["--policy", spec, "--option", f"weights={weights}", "--out", str(out), *SHORT]
     assert main(argv) == 0
     recorded = json.loads((out / "policies.json").read_text())
     [row] = recorded.values()
+    return out, argv, recorded, row
+
+
+@pytest.mark.parametrize("change", ["code", "weights"])
+def test_resume_refuses_rows_of_other_code_or_files_unless_forced(tmp_path, versioned, change,
+                                                                  capsys):  # fmt: skip
+    spec, module, weights = versioned
+    out, argv, _, row = weighted_run(tmp_path, spec, weights)
     assert row["fingerprint"] == {
         "code": code_fingerprint(spec),
         "riskenv": packages_fingerprint(riskenv_packages()),
@@ -229,11 +236,7 @@ def test_resume_refuses_rows_whose_policy_imports_changed_code(tmp_path, package
 def test_a_row_fingerprinted_before_riskenv_was_resumes_on_its_file_alone(tmp_path, versioned):
     # policies.json of an older riskenv records only "code" (and options' files)
     spec, _, weights = versioned
-    out = tmp_path / "o"
-    argv = ["--policy", spec, "--option", f"weights={weights}", "--out", str(out), *SHORT]
-    assert main(argv) == 0
-    recorded = json.loads((out / "policies.json").read_text())
-    [row] = recorded.values()
+    out, argv, recorded, row = weighted_run(tmp_path, spec, weights)
     del row["fingerprint"]["riskenv"]
     (out / "policies.json").write_text(json.dumps(recorded))
     assert main([*argv, "--episodes", "2", "--resume"]) == 0
