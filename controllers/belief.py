@@ -276,23 +276,27 @@ class ObstacleBelief(MissMemory, FilterpyTracks):
         q_vel: float | np.ndarray,
         robots: np.ndarray | None = None,
         fixed: np.ndarray | None = None,
-        spread: bool = True,
+        spread: bool | np.ndarray = True,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One time update of (K, 4) means and (K, 4, 4) covariances; with contacts, the
         means pushed apart, off ``robots`` (K', 2) and off ``fixed`` (other tracks'
         positions, held where they are): :func:`controllers.motion.pushed_apart`; with
         ``contact_noise`` and ``spread``, the velocity variances widened first by the
-        probability of a contact (the horizon's predictions pass ``spread=False``)."""
+        probability of a contact: of every track, or of those a (K,) bool ``spread``
+        marks (the measurement updates pass the tracks measured now, since an unmeasured
+        track's contacts with other broad beliefs would compound its growth; the
+        horizon's predictions pass ``False``)."""
         if self.world is None:
             return batch.predict(x, P, self.F, self.Q)
         x, P = self._step(x, P, q_vel)
         if self.contact_radii is not None:
             radius, robot_radius = self.contact_radii
-            if spread and self.contact_noise:  # a contact's outcome is uncertain: it spreads
+            if self.contact_noise and np.any(spread):  # a contact's outcome is uncertain
                 touch = (
                     batch.contact_probability if self.kalman == "batched" else contact_probability
                 )
                 pi = touch(x, P, robots, radius=radius, robot_radius=robot_radius, fixed=fixed)
+                pi = np.where(spread, pi, 0.0)
                 P[:, 2, 2] += self.contact_noise**2 * pi
                 P[:, 3, 3] += self.contact_noise**2 * pi
             push = batch.pushed_apart if self.kalman == "batched" else pushed_apart
@@ -315,9 +319,9 @@ class ObstacleBelief(MissMemory, FilterpyTracks):
             return
         if tracked.any():
             x, P = self._x[tracked], self._P[tracked]
-            prior = self._prior(x, P, self._q(x), self._robots_then)
-            self._x[tracked], self._P[tracked] = prior
             fuse = seen[tracked]
+            prior = self._prior(x, P, self._q(x), self._robots_then, spread=fuse)
+            self._x[tracked], self._P[tracked] = prior
             if fuse.any():
                 idx = np.flatnonzero(tracked)[fuse]
                 R = self.sensing.covariances(self._x[idx, :2], origin)

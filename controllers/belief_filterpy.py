@@ -21,7 +21,9 @@ class FilterpyTracks:
         if self.world is not None and self._tracked.any():  # every track's prior at once
             prior = np.full_like(x, np.nan), np.full_like(P, np.nan)
             t = self._tracked
-            prior[0][t], prior[1][t] = self._prior(x[t], P[t], self._q(x[t]), self._robots_then)
+            prior[0][t], prior[1][t] = self._prior(
+                x[t], P[t], self._q(x[t]), self._robots_then, spread=seen[t]
+            )
         for j in range(self.n_obstacles):
             kf = self._filters[j]
             if kf is None:

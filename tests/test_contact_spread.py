@@ -148,15 +148,39 @@ def test_the_compiled_contact_probability_equals_the_reference():
         np.testing.assert_allclose(got, ref, atol=1e-12, rtol=0)
 
 
-def closing(contacts, kalman="batched"):
+def closing(contacts, kalman="batched", missed_from=None):
     """A paper-5r4o belief after 12 updates of two tracks closing in along x until they
-    touch, two far away and a robot 0.7 m from one of those."""
+    touch, two far away and a robot 0.7 m from one of those; from update ``missed_from``
+    on, the second track is not measured."""
     scenario = riskenv.scenarios.get("paper-5r4o")
     belief = ObstacleBelief.from_scenario(scenario, BeliefConfig(contacts=contacts, kalman=kalman))
     for t in range(12):
         z = np.array([[3.5 + 0.1 * t, 5.0], [5.8 - 0.1 * t, 5.0], [8.0, 8.0], [2.0, 8.0]])
-        belief.update(z, robots=np.array([[8.0, 8.7]]))
+        measured = np.array([True, missed_from is None or t < missed_from, True, True])
+        belief.update(z, measured, robots=np.array([[8.0, 8.7]]))
     return belief
+
+
+def test_only_the_tracks_measured_now_spread():
+    # an unmeasured track's contacts with other broad beliefs would compound its growth
+    push, spread = beliefs("push"), beliefs("spread")
+    x = state([2.0, 2.0], [2.75, 2.0], [5.0, 5.0], [8.0, 8.0])
+    x[:, 2:] = [[0.5, 0.0], [-0.5, 0.0], [0.0, 0.3], [0.2, 0.2]]
+    P = covariance(4, 0.02, 0.02)
+    measured = np.array([True, False, True, True])
+    _, P_push = push._prior(x.copy(), P.copy(), 0.02)
+    _, P_spread = spread._prior(x.copy(), P.copy(), 0.02, spread=measured)
+    _, P_all = spread._prior(x.copy(), P.copy(), 0.02)
+    np.testing.assert_array_equal(P_spread[1], P_push[1])  # in contact, but not measured
+    np.testing.assert_array_equal(P_spread[0], P_all[0])  # its partner, measured, spreads
+    assert P_spread[0, 2, 2] > P_push[0, 2, 2] + 1e-3
+    # and both Kalman paths hold to it while a track is missed
+    batched = closing("spread", missed_from=6)
+    reference = closing("spread", "filterpy", missed_from=6)
+    np.testing.assert_allclose(reference.state, batched.state, atol=1e-9)
+    np.testing.assert_allclose(reference.state_covariance, batched.state_covariance, atol=1e-9)
+    always = closing("spread").state_covariance
+    assert not np.allclose(batched.state_covariance[1], always[1])
 
 
 def test_the_compiled_skip_keeps_a_pair_just_inside_nine_sigma():
