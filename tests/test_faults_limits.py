@@ -74,6 +74,10 @@ SWALLOWS = """
 import os, signal, sys, time
 from riskenv.backends.watchdog import signals_end_stuck_episodes
 
+# as an interactive shell gives it: a job started in the background of a script
+# inherits SIGINT ignored, and then no KeyboardInterrupt is raised at all
+signal.signal(signal.SIGINT, signal.default_int_handler)
+
 class SignalsInItsFinalizer:  # the signal lands where Python cannot raise it
     def __del__(self):
         os.kill(os.getpid(), signal.SIGINT)
