@@ -285,7 +285,9 @@ class ObstacleBelief(MissMemory, FilterpyTracks):
         probability of a contact: of every track, or of those a (K,) bool ``spread``
         marks (the measurement updates pass the tracks measured now, since an unmeasured
         track's contacts with other broad beliefs would compound its growth; the
-        horizon's predictions pass ``False``)."""
+        horizon's predictions pass ``False``; the latency's catch-up from t − L to now
+        spreads every track, as it is redone from the held filters at every call and so
+        cannot compound)."""
         if self.world is None:
             return batch.predict(x, P, self.F, self.Q)
         x, P = self._step(x, P, q_vel)

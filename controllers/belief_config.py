@@ -75,8 +75,9 @@ class BeliefConfig:
             with each other (:func:`controllers.motion.pushed_apart`): a contact blocks
             an obstacle's displacement and leaves its velocity, so the filter no longer
             reads a contact as a change of velocity; ``"spread"``: ``"push"``, and in
-            the time update of each track measured in that step its velocity variance
-            grows by (``contact_spread`` · speed cap)² times its probability of a contact
+            the time update of each track measured in that step (and in the latency's
+            catch-up to now, of every track) its velocity variance grows by
+            (``contact_spread`` · speed cap)² times its probability of a contact
             (:func:`controllers.motion.contact_probability`), since a contact's outcome
             (whether it happens, how far the disc slides) is uncertain; ``"ignore"``:
             the motion model knows no contact. ``None`` (default) becomes ``"spread"``

@@ -179,8 +179,21 @@ def test_only_the_tracks_measured_now_spread():
     reference = closing("spread", "filterpy", missed_from=6)
     np.testing.assert_allclose(reference.state, batched.state, atol=1e-9)
     np.testing.assert_allclose(reference.state_covariance, batched.state_covariance, atol=1e-9)
-    always = closing("spread").state_covariance
-    assert not np.allclose(batched.state_covariance[1], always[1])
+    # through update() on each path: the missed track's time update is the push's, its
+    # measured partner's spreads
+    z = np.array([[3.5, 5.0], [4.2, 5.0], [8.0, 8.0], [2.0, 8.0]])
+    for kalman in ("batched", "filterpy"):
+        scenario = riskenv.scenarios.get("paper-5r4o")
+        pushed, spreading = (
+            ObstacleBelief.from_scenario(scenario, BeliefConfig(contacts=c, kalman=kalman))
+            for c in ("push", "spread")
+        )
+        for belief in (pushed, spreading):
+            belief.update(z)
+            belief.update(z, measured)
+        P_pushed, P_spreading = pushed.state_covariance, spreading.state_covariance
+        np.testing.assert_array_equal(P_spreading[1], P_pushed[1])
+        assert P_spreading[0, 2, 2] > P_pushed[0, 2, 2] + 1e-3
 
 
 def test_the_compiled_skip_keeps_a_pair_just_inside_nine_sigma():
