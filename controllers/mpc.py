@@ -41,7 +41,7 @@ _BLAS = ThreadpoolController()
 (measured here: 55 ms instead of 0.8 ms per solve), so planning pins BLAS to one thread."""
 
 
-WARM_STARTS = ("shifted", "goal", "stop")
+WARM_STARTS = ("shifted", "goal", "stop", "left", "right")
 """The starts a solve may run from (:attr:`MPCConfig.warm_starts`)."""
 
 
@@ -66,8 +66,12 @@ class MPCConfig:
             ``benchmarks/bench_solver.py``), or ``"scipy"``, the paper's L-BFGS-B.
         warm_starts: the starts a solve runs from, the lowest cost winning, from
             ``WARM_STARTS``: ``"shifted"`` (the last plan shifted one step, the paper's
-            only start), ``"goal"`` (straight at the goal at v_max) and ``"stop"``
-            (standing still); the default is ``("shifted", "stop")``. Beyond the
+            only start), ``"goal"`` (straight at the goal at v_max), ``"stop"``
+            (standing still), and ``"left"`` and ``"right"`` (at v_max across the way
+            to the goal, turned by ±90°: with them a robot faced by two obstacles too
+            close together to pass between at a high α goes round them, where from
+            the others it backs away before them, into a wall; docs/sensing.md); the
+            default is ``("shifted", "stop")``. Beyond the
             paper: from its one start, a robot caught between two obstacles it cannot
             pass between keeps the detour it began (paper-3r2o seed 7 at α 0.99 took
             18 s instead of 8.6 s); from standing still it finds that waiting for them
@@ -172,6 +176,10 @@ def _warm_start(
     if name == "stop":
         return np.zeros_like(shifted)
     to_goal = problem.goal - problem.position
+    if name == "left":  # across the way to the goal: turned by +90°
+        to_goal = np.array([-to_goal[1], to_goal[0]])
+    elif name == "right":  # turned by −90°
+        to_goal = np.array([to_goal[1], -to_goal[0]])
     scale = v_max / max(float(np.abs(to_goal).max()), 1e-12)  # the faster axis at v_max
     return np.tile(to_goal * min(scale, 1.0 / problem.dt), (len(shifted), 1))
 

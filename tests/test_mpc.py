@@ -8,6 +8,7 @@ import controllers.mpc as mpc_module
 import controllers.solver as solver_module
 import riskenv
 from controllers import SOLVERS, CostWeights, MPCConfig, RiskBoundedMPC
+from controllers.cost import PlanningProblem
 from riskenv.envs import registry
 from riskenv.episodes.loop import run_episode
 from riskenv.episodes.records import EpisodeTask
@@ -186,7 +187,10 @@ def test_it_offers_inflated_discs_and_planned_paths():
 def test_bad_warm_starts_are_named(starts):
     with pytest.raises(
         ValueError,
-        match=r"MPC warm_starts must be distinct names from \('shifted', 'goal', 'stop'\)",
+        match=(
+            r"MPC warm_starts must be distinct names from "
+            r"\('shifted', 'goal', 'stop', 'left', 'right'\)"
+        ),
     ):
         MPCConfig(warm_starts=starts)
 
@@ -217,6 +221,33 @@ def test_the_other_starts_find_the_way_round_two_obstacles():
     default, single = _episode(sc, 7), _episode(sc, 7, warm_starts=("shifted",))
     assert default.record.success and single.record.success
     assert default.record.time_to_finish_s <= 10.0 < single.record.time_to_finish_s
+
+
+@pytest.mark.parametrize(
+    ("name", "expected"),
+    [("goal", [1.0, 0.5]), ("left", [-0.5, 1.0]), ("right", [0.5, -1.0]), ("stop", [0.0, 0.0])],
+)
+def test_each_warm_start_heads_as_named(name, expected):
+    """From (1, 1) to the goal (3, 2): the way (2, 1), its faster axis at v_max = 1;
+    left and right turn it by ±90° first: (−1, 2) and (1, −2)."""
+    problem = PlanningProblem(  # no obstacle: the heading alone
+        position=np.array([1.0, 1.0]), goal=np.array([3.0, 2.0]), last_command=np.zeros(2),
+        dt=0.2, obstacle_means=np.empty((8, 0, 2)), r_safe=np.empty((8, 0)),
+        others=np.empty((0, 8, 2)), r_rr=0.6, lower=np.zeros(2), upper=np.full(2, 10.0),
+    )  # fmt: skip
+    start = mpc_module._warm_start(name, np.ones((8, 2)), problem, v_max=1.0)
+    np.testing.assert_allclose(start, np.tile(expected, (8, 1)))
+
+
+def test_the_side_starts_go_round_a_pair_it_cannot_pass_between():
+    """paper-5r4o-lidar seed 97631 at α 0.99: from the default starts robot 0 backs away
+    before two obstacles and is hit (docs/sensing.md); from the sideways starts too it
+    goes round them and every robot arrives without a contact."""
+    sc = riskenv.scenarios.get("paper-5r4o-lidar")
+    default = _episode(sc, 97631)
+    sides = _episode(sc, 97631, warm_starts=("shifted", "stop", "left", "right"))
+    assert default.record.collisions > 0 and not default.record.success
+    assert sides.record.collisions == 0 and sides.record.success
 
 
 def test_belief_and_safety_may_be_given_as_mappings():
