@@ -68,7 +68,8 @@ class MPCConfig:
             ``WARM_STARTS``: ``"shifted"`` (the last plan shifted one step, the paper's
             only start), ``"goal"`` (straight at the goal at v_max), ``"stop"``
             (standing still), and ``"left"`` and ``"right"`` (at v_max across the way
-            to the goal, turned by ±90°: with them a robot faced by two obstacles too
+            to the goal, turned by ±90°; like ``"goal"``, slower within v_max·Δt of
+            the goal, and none at it: with them a robot faced by two obstacles too
             close together to pass between at a high α goes round them, where from
             the others it backs away before them, into a wall; docs/sensing.md); the
             default is ``("shifted", "stop")``. Beyond the

@@ -224,14 +224,22 @@ def test_the_other_starts_find_the_way_round_two_obstacles():
 
 
 @pytest.mark.parametrize(
-    ("name", "expected"),
-    [("goal", [1.0, 0.5]), ("left", [-0.5, 1.0]), ("right", [0.5, -1.0]), ("stop", [0.0, 0.0])],
+    ("name", "goal", "expected"),
+    [
+        ("goal", (3.0, 2.0), [1.0, 0.5]),
+        ("left", (3.0, 2.0), [-0.5, 1.0]),
+        ("right", (3.0, 2.0), [0.5, -1.0]),
+        ("stop", (3.0, 2.0), [0.0, 0.0]),
+        ("left", (1.1, 1.0), [0.0, 0.5]),
+        ("right", (1.0, 1.0), [0.0, 0.0]),
+    ],
 )
-def test_each_warm_start_heads_as_named(name, expected):
+def test_each_warm_start_heads_as_named(name, goal, expected):
     """From (1, 1) to the goal (3, 2): the way (2, 1), its faster axis at v_max = 1;
-    left and right turn it by ±90° first: (−1, 2) and (1, −2)."""
+    left and right turn it by ±90° first: (−1, 2) and (1, −2). Within v_max·Δt of the
+    goal a start covers the way in one step (0.1 m in 0.2 s: 0.5 m/s); at it, none."""
     problem = PlanningProblem(  # no obstacle: the heading alone
-        position=np.array([1.0, 1.0]), goal=np.array([3.0, 2.0]), last_command=np.zeros(2),
+        position=np.array([1.0, 1.0]), goal=np.array(goal), last_command=np.zeros(2),
         dt=0.2, obstacle_means=np.empty((8, 0, 2)), r_safe=np.empty((8, 0)),
         others=np.empty((0, 8, 2)), r_rr=0.6, lower=np.zeros(2), upper=np.full(2, 10.0),
     )  # fmt: skip
@@ -240,13 +248,14 @@ def test_each_warm_start_heads_as_named(name, expected):
 
 
 def test_the_side_starts_go_round_a_pair_it_cannot_pass_between():
-    """paper-5r4o-lidar seed 97631 at α 0.99: from the default starts robot 0 backs away
-    before two obstacles and is hit (docs/sensing.md); from the sideways starts too it
-    goes round them and every robot arrives without a contact."""
+    """paper-5r4o-lidar seed 97720 at α 0.99: from the default starts robot 0 backs away
+    before two obstacles into the corner, where they hit it and press it into the walls
+    (docs/sensing.md); with the sideways starts it goes round them and every robot
+    arrives without a contact."""
     sc = riskenv.scenarios.get("paper-5r4o-lidar")
-    default = _episode(sc, 97631)
-    sides = _episode(sc, 97631, warm_starts=("shifted", "stop", "left", "right"))
-    assert default.record.collisions > 0 and not default.record.success
+    default = _episode(sc, 97720)
+    sides = _episode(sc, 97720, warm_starts=("shifted", "stop", "left", "right"))
+    assert default.record.collisions_wall > 0 and not default.record.success
     assert sides.record.collisions == 0 and sides.record.success
 
 
