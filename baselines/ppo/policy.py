@@ -87,7 +87,8 @@ class PPOPolicy:
             raise ValueError(f"shield must be True or False, got {shield!r}")
         if not isinstance(shield_obstacles, bool):
             raise ValueError(f"shield_obstacles must be True or False, got {shield_obstacles!r}")
-        if shield_belief is not None and not (shield and shield_obstacles):
+        looks = shield and shield_obstacles  # the obstacle look-ahead runs
+        if shield_belief is not None and not looks:
             raise ValueError(
                 "shield_belief is the belief of the shield's obstacle look-ahead, so it "
                 f"needs shield=True and shield_obstacles=True; got shield={shield!r}, "
@@ -100,7 +101,6 @@ class PPOPolicy:
             else belief_config(shield_belief, "ppo shield_belief: the shield"),
         )
         self._shield = CommandShield(obstacles=look) if shield else None
-        looks = shield and shield_obstacles
         self.config = PPOSettings(deterministic, shield, shield_obstacles,
                                   look.belief if looks else None)  # fmt: skip
         torch.set_num_threads(1)  # the module doc says why

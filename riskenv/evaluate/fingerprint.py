@@ -113,34 +113,38 @@ def riskenv_packages() -> tuple[str, ...]:
     return tuple(sorted({"riskenv", *listed})) if listed else RISKENV_PACKAGES
 
 
-def source_fingerprint(spec: str, out: Path | None = None) -> dict[str, str]:
-    """``{"riskenv": …}``, every file of the packages riskenv installs (the environment,
-    the controllers, the baselines and their shipped checkpoints), and ``{"package": …}``
-    the sources of the top-level package that defines the policy ``spec`` when it is
-    another: so that a change in a module the policy imports is seen, not only one in
+def package_fingerprint(spec: str, out: Path | None = None) -> dict[str, str]:
+    """``{"package": …}``, the sources of the top-level package that defines the policy
+    ``spec`` when it is not one of riskenv's (``{}`` when it is, or is not a regular
+    package): so that a change in a module the policy imports is seen, not only one in
     its own file. ``out``, the run's directory, is left out wherever it lies."""
     top = (getattr(registry.load(spec), "__module__", "") or "").partition(".")[0]
-    ours = riskenv_packages()
-    found = {"riskenv": packages_fingerprint(ours, skip=out)}
-    if top and top not in ours:
-        found["package"] = packages_fingerprint([top], SOURCES, skip=out)
-    return {key: value for key, value in found.items() if value is not None}
+    if not top or top in riskenv_packages():
+        return {}
+    found = packages_fingerprint([top], SOURCES, skip=out)
+    return {} if found is None else {"package": found}
 
 
 def fingerprint(spec: str, options: dict[str, Any], out: Path | None = None) -> dict[str, str]:
     """``{"code": …, "riskenv": …, ["package": …,] "<option>": …}``: the policy's own
-    file, the packages it may import (:func:`source_fingerprint`), and each option
-    naming an existing file or directory; a policy that an option ``policy`` names (a
-    wrapped one, ``controllers.shield:ShieldedPolicy``) as ``policy.code`` and
+    file, every file of the packages riskenv installs (the environment, the controllers,
+    the baselines and their shipped checkpoints; ``out``, the run's directory, left
+    out), the policy's own package (:func:`package_fingerprint`), and each option naming
+    an existing file or directory; a policy that an option ``policy`` names (a wrapped
+    one, ``controllers.shield:ShieldedPolicy``) as ``policy.code`` and
     ``policy.package``."""
-    found = {"code": code_fingerprint(spec), **source_fingerprint(spec, out)}
+    found = {"code": code_fingerprint(spec)}
+    ours = packages_fingerprint(riskenv_packages(), skip=out)
+    if ours is not None:
+        found["riskenv"] = ours
+    found.update(package_fingerprint(spec, out))
     inner = options.get("policy")
     if isinstance(inner, str) and inner:
         try:
-            wrapped = {"code": code_fingerprint(inner), **source_fingerprint(inner, out)}
+            wrapped = {"code": code_fingerprint(inner), **package_fingerprint(inner, out)}
         except (ValueError, ImportError):  # not a policy: an option like any other
             wrapped = {}
-        found.update({f"policy.{k}": v for k, v in wrapped.items() if k != "riskenv"})
+        found.update({f"policy.{k}": v for k, v in wrapped.items()})
     for key, value in sorted(options.items()):
         if isinstance(value, str | os.PathLike) and str(value) and os.path.exists(value):
             found[key] = path_fingerprint(Path(value))
