@@ -44,12 +44,17 @@ TEAM = "random-50r50o"
 WARM_STARTS = mpc.MPCConfig().warm_starts
 """The MPC's warm starts in every episode (``--warm-starts``; the default's by default)."""
 
+SIDE_TRIGGER = mpc.MPCConfig().side_trigger
+"""When its side starts run (``--side-trigger``; the default's by default)."""
+
 
 def episode(name: str, alpha: float, seed: int, solver: str, steps: int | None) -> dict:
     """One closed-loop episode (at most ``steps`` cycles): solve statistics, cycle times.
     A solve is all of a robot's warm starts in one cycle."""
     env = riskenv.parallel_env(name, **({"max_steps": steps} if steps else {}))
-    policy = RiskBoundedMPC(alpha=alpha, solver=solver, warm_starts=WARM_STARTS)
+    policy = RiskBoundedMPC(
+        alpha=alpha, solver=solver, warm_starts=WARM_STARTS, side_trigger=SIDE_TRIGGER
+    )
     obs, _ = env.reset(seed=seed)
     policy.reset(env, seed)
     cycles = []
@@ -117,7 +122,9 @@ def breakdown(seed: int, steps: int, kalman: str) -> dict[str, float]:
     """ms per team cycle of random-50r50o spent in each part (default solver), with the
     belief's filters run by ``kalman`` (``"batched"`` or the ``"filterpy"`` reference)."""
     env = riskenv.parallel_env(TEAM, max_steps=steps)
-    policy = RiskBoundedMPC(belief=BeliefConfig(kalman=kalman), warm_starts=WARM_STARTS)
+    policy = RiskBoundedMPC(
+        belief=BeliefConfig(kalman=kalman), warm_starts=WARM_STARTS, side_trigger=SIDE_TRIGGER
+    )
     obs, _ = env.reset(seed=seed)
     policy.reset(env, seed)
     totals: dict[str, float] = defaultdict(float)
@@ -166,11 +173,15 @@ def main() -> None:
     parser.add_argument("--max-steps", type=int, default=None, help="cap every episode (smoke)")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_mpc.json"))
     parser.add_argument("--warm-starts", nargs="+", choices=mpc.WARM_STARTS, metavar="NAME",
-                        help="the MPC's warm starts (default: all three, as the MPC's "
-                        "default); 'shifted' alone times one solver call per solve")  # fmt: skip
+                        help="the MPC's warm starts (default: the MPC's default); "
+                        "'shifted' alone times one solver call per solve")  # fmt: skip
+    parser.add_argument("--side-trigger", choices=mpc.SIDE_TRIGGERS,
+                        default=mpc.MPCConfig().side_trigger,
+                        help="when the side starts run (default: the MPC's default)")  # fmt: skip
     args = parser.parse_args()
-    global WARM_STARTS
+    global WARM_STARTS, SIDE_TRIGGER
     WARM_STARTS = tuple(args.warm_starts or WARM_STARTS)
+    SIDE_TRIGGER = args.side_trigger
     if (
         args.repeats < 1
         or args.team_steps < 1
@@ -208,7 +219,7 @@ def main() -> None:
         )
         print(f"  {label:<28}{cells}")
     meta = machine_meta(seed=args.seed, repeats=args.repeats, team_steps=team,
-                        warm_starts=list(WARM_STARTS))  # fmt: skip
+                        warm_starts=list(WARM_STARTS), side_trigger=SIDE_TRIGGER)  # fmt: skip
     write_json(
         args.out, {"benchmark": "mpc_solve", "meta": meta, "rows": rows, "team_breakdown_ms": parts}
     )

@@ -44,6 +44,12 @@ _BLAS = ThreadpoolController()
 WARM_STARTS = ("shifted", "goal", "stop", "left", "right")
 """The starts a solve may run from (:attr:`MPCConfig.warm_starts`)."""
 
+SIDES = ("left", "right")
+"""The side starts, which :attr:`MPCConfig.side_trigger` governs."""
+
+SIDE_TRIGGERS = ("retreat", "penalised")
+"""When the side starts run (:attr:`MPCConfig.side_trigger`)."""
+
 
 @dataclass(frozen=True)
 class MPCConfig:
@@ -72,7 +78,8 @@ class MPCConfig:
             the goal, and none at it: with them a robot faced by two obstacles too
             close together to pass between at a high α goes round them, where from
             the others it backs away before them, into a wall; docs/sensing.md); the
-            default is ``("shifted", "stop")``. Beyond the
+            default is ``("shifted", "stop", "left", "right")``, the sides run as
+            ``side_trigger`` says. Beyond the
             paper: from its one start, a robot caught between two obstacles it cannot
             pass between keeps the detour it began (paper-3r2o seed 7 at α 0.99 took
             18 s instead of 8.6 s); from standing still it finds that waiting for them
@@ -81,6 +88,13 @@ class MPCConfig:
             when it converged clear of every penalty (then it is the global minimum);
             the solve time, iterations and evaluations count every start (at most
             ``max_iterations`` each).
+        side_trigger: when the side starts run. ``"retreat"`` (the default): only when
+            the best plan of the starts before them is not converged clear of every
+            penalty (as for any start) *and* retreats, its
+            displacement over the horizon pointing away from the goal (the way a robot
+            backs into a wall), so that they cost a solve only where they can help;
+            ``"penalised"``: like every other start, whenever the best so far is not
+            converged clear of every penalty.
         safety: the hard check of each first step (:mod:`controllers.safety`).
         view_bound: with ``"risk"`` inflation, cut the disc of a track missed for long
             so that it leaves out the ball the sensor saw clear
@@ -95,7 +109,8 @@ class MPCConfig:
     weights: CostWeights = field(default_factory=CostWeights)
     belief: BeliefConfig = field(default_factory=BeliefConfig)
     solver: str = DEFAULT_SOLVER
-    warm_starts: tuple[str, ...] = ("shifted", "stop")
+    warm_starts: tuple[str, ...] = ("shifted", "stop", "left", "right")
+    side_trigger: str = "retreat"
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     view_bound: bool = True
 
@@ -112,6 +127,10 @@ class MPCConfig:
                 f"got {self.warm_starts!r}"
             )
         object.__setattr__(self, "warm_starts", starts)
+        if self.side_trigger not in SIDE_TRIGGERS:
+            raise ValueError(
+                f"MPC side_trigger must be one of {SIDE_TRIGGERS}, got {self.side_trigger!r}"
+            )
         kappa(self.alpha)  # raises "alpha must lie in (0, 1), got …"
         for key in ("horizon", "max_iterations"):
             value = getattr(self, key)
@@ -166,6 +185,12 @@ def _penalised(result: Any, problem: PlanningProblem, weights: CostWeights) -> b
     cost everywhere; so if the solve converged, another start cannot do better."""
     free = dataclasses.replace(weights, obstacle=0.0, robot=0.0, wall=0.0)
     return result.cost > cost(result.commands, problem, free) + 1e-12
+
+
+def _retreats(commands: np.ndarray, problem: PlanningProblem) -> bool:
+    """Whether a plan's displacement over the horizon, Δt·Σ u_k, points away from the
+    goal (a negative component along the way to it)."""
+    return float(commands.sum(axis=0) @ (problem.goal - problem.position)) < 0.0
 
 
 def _warm_start(
@@ -355,11 +380,16 @@ class RiskBoundedMPC:
         shifted one step (stop where it is not finite)."""
         cfg, start = self.config, time.perf_counter()
         v_max = self._scenario.v_max
-        best, iterations, evaluations = None, 0, 0
+        best, iterations, evaluations, sides = None, 0, 0, None
         for n, name in enumerate(cfg.warm_starts):
             converged = best is not None and best.outcome == "converged"
             if n and converged and not _penalised(best, problem, weights):
                 break  # converged clear of every penalty: the global minimum
+            if name in SIDES and cfg.side_trigger == "retreat":
+                if sides is None:  # decided once, on the best of the starts before them
+                    sides = best is None or _retreats(best.commands, problem)
+                if not sides:
+                    continue
             result = solve(
                 problem, weights, _warm_start(name, shifted, problem, v_max), v_max=v_max,
                 solver=cfg.solver, max_iterations=cfg.max_iterations,

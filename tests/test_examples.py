@@ -118,6 +118,9 @@ def test_bench_mpc_prints_both_solvers_and_the_breakdown_and_writes_json(tmp_pat
     for parts in result["team_breakdown_ms"].values():
         assert sum(v for k, v in parts.items() if k != "cycle") == pytest.approx(parts["cycle"])
     assert "belief update" in done.stdout and "random-50r50o" in done.stdout
+    meta = result["meta"]  # the MPC's default starts, recorded
+    assert meta["warm_starts"] == ["shifted", "stop", "left", "right"]
+    assert meta["side_trigger"] == "retreat"
 
 
 def test_bench_solver_compares_the_solvers_on_recorded_problems(tmp_path):

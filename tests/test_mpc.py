@@ -197,7 +197,16 @@ def test_bad_warm_starts_are_named(starts):
 
 def test_one_warm_start_may_be_given_by_name():
     assert MPCConfig(warm_starts="goal").warm_starts == ("goal",)
-    assert MPCConfig().warm_starts == ("shifted", "stop")
+    assert MPCConfig().warm_starts == ("shifted", "stop", "left", "right")
+    assert MPCConfig().side_trigger == "retreat"
+
+
+def test_a_bad_side_trigger_is_named():
+    with pytest.raises(
+        ValueError,
+        match=r"MPC side_trigger must be one of \('retreat', 'penalised'\), got 'always'",
+    ):
+        MPCConfig(side_trigger="always")
 
 
 def _episode(scenario, seed, **options):
@@ -238,25 +247,75 @@ def test_each_warm_start_heads_as_named(name, goal, expected):
     """From (1, 1) to the goal (3, 2): the way (2, 1), its faster axis at v_max = 1;
     left and right turn it by ±90° first: (−1, 2) and (1, −2). Within v_max·Δt of the
     goal a start covers the way in one step (0.1 m in 0.2 s: 0.5 m/s); at it, none."""
-    problem = PlanningProblem(  # no obstacle: the heading alone
-        position=np.array([1.0, 1.0]), goal=np.array(goal), last_command=np.zeros(2),
-        dt=0.2, obstacle_means=np.empty((8, 0, 2)), r_safe=np.empty((8, 0)),
-        others=np.empty((0, 8, 2)), r_rr=0.6, lower=np.zeros(2), upper=np.full(2, 10.0),
-    )  # fmt: skip
-    start = mpc_module._warm_start(name, np.ones((8, 2)), problem, v_max=1.0)
+    start = mpc_module._warm_start(name, np.ones((8, 2)), _open_room(goal=goal), v_max=1.0)
     np.testing.assert_allclose(start, np.tile(expected, (8, 1)))
 
 
+def _open_room(position=(1.0, 1.0), goal=(3.0, 2.0)) -> PlanningProblem:
+    return PlanningProblem(  # no obstacle: the heading alone
+        position=np.array(position), goal=np.array(goal), last_command=np.zeros(2),
+        dt=0.2, obstacle_means=np.empty((8, 0, 2)), r_safe=np.empty((8, 0)),
+        others=np.empty((0, 8, 2)), r_rr=0.6, lower=np.zeros(2), upper=np.full(2, 10.0),
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("step", "retreats"),
+    [([-1.0, 0.0], True), ([1.0, -1.9], False), ([1.0, -2.1], True), ([-1.0, 2.0], False)],
+)
+def test_a_plan_retreats_when_it_moves_away_from_the_goal(step, retreats):
+    """The way to the goal is (2, 1): a displacement d retreats when d·(2, 1) < 0, so
+    (1, −1.9) (0.1) does not and (1, −2.1) (−0.1) does; straight across, (−1, 2), is 0."""
+    commands = np.tile(step, (8, 1))
+    assert mpc_module._retreats(commands, _open_room()) is retreats
+
+
+@pytest.mark.parametrize(
+    ("trigger", "shifted", "solved"),
+    [
+        ("retreat", [0.5, 0.25], ["shifted", "stop"]),  # the best heads for the goal
+        ("retreat", [-0.5, -0.25], ["shifted", "stop", "left", "right"]),  # it retreats
+        ("penalised", [0.5, 0.25], ["shifted", "stop", "left", "right"]),
+    ],
+)
+def test_the_side_starts_run_as_their_trigger_says(monkeypatch, trigger, shifted, solved):
+    """A fake solver that returns its start, penalised (a cost far above the free
+    part's): the shifted plan wins over standing still, so whether it retreats decides
+    whether the side starts run, which they do either way under "penalised"."""
+    starts = []
+
+    def fake_solve(problem, weights, start, **_):
+        starts.append(start.copy())
+        cost = 1e6 * (1 + len(starts))  # the first start (shifted) is the cheapest
+        return solver_module.SolveResult(start, cost, 1, 1, "iteration cap")
+
+    policy = RiskBoundedMPC(side_trigger=trigger)
+    policy.reset(fixed_env([(1.0, 1.0)], [(3.0, 2.0)]))  # its warm-up solves for real
+    monkeypatch.setattr(mpc_module, "solve", fake_solve)
+    problem, plan = _open_room(), np.tile(shifted, (8, 1))
+    commands = policy._solve(0, problem, plan, CostWeights())
+    np.testing.assert_array_equal(commands, plan)
+    v_max = policy._scenario.v_max
+    expected = [mpc_module._warm_start(n, plan, problem, v_max=v_max) for n in solved]
+    assert len(starts) == len(expected)
+    for got, want in zip(starts, expected, strict=True):
+        np.testing.assert_allclose(got, want)
+    assert policy.statistics()["iterations"] == [len(solved)]
+
+
 def test_the_side_starts_go_round_a_pair_it_cannot_pass_between():
-    """paper-5r4o-lidar seed 97720 at α 0.99: from the default starts robot 0 backs away
-    before two obstacles into the corner, where they hit it and press it into the walls
-    (docs/sensing.md); with the sideways starts it goes round them and every robot
-    arrives without a contact."""
+    """paper-5r4o-lidar seed 97720 at α 0.99: from the paper's and the stop start alone
+    robot 0 backs away before two obstacles into the corner, where they hit it and
+    press it into the walls (docs/sensing.md); the default's side starts run once it
+    retreats, and it goes round them: every robot arrives without a contact, as with
+    the side starts run at every penalised solve."""
     sc = riskenv.scenarios.get("paper-5r4o-lidar")
+    without = _episode(sc, 97720, warm_starts=("shifted", "stop"))
     default = _episode(sc, 97720)
-    sides = _episode(sc, 97720, warm_starts=("shifted", "stop", "left", "right"))
-    assert default.record.collisions_wall > 0 and not default.record.success
-    assert sides.record.collisions == 0 and sides.record.success
+    always = _episode(sc, 97720, side_trigger="penalised")
+    assert without.record.collisions_wall > 0 and not without.record.success
+    for run in (default, always):
+        assert run.record.collisions == 0 and run.record.success
 
 
 def test_belief_and_safety_may_be_given_as_mappings():
