@@ -93,6 +93,9 @@ def cli_cases() -> list[Case]:
         (["--unknown"], "unrecognized"),
         (["extra"], "unrecognized"),
         (["--sweep", "{tmp}/s.toml", "--policy", "random"], "leave out"),
+        (["--policy", "mpc", "--option", "side_trigger=always"], "side_trigger"),
+        (["--policy", "mpc", "--option", "side_trigger=1"], "side_trigger"),
+        (["--policy", "mpc", "--option", 'warm_starts=["left", "left"]'], "warm_starts"),
     ]
     for argv, mentions in combos:
         action = cli_case([*argv, *SHORT], mentions=mentions)
@@ -110,6 +113,7 @@ def cli_cases() -> list[Case]:
         ["--policy", "random", "--out", "{tmp}/o ü ß"],
         ["--policy", "random", "--out", "{tmp}/o", "--plot"],
         ["--policy", "random", "mpc", "--alpha", "0.9", "0.9"],
+        ["--policy", "mpc", "--option", "side_trigger=penalised"],
         ["--policy", "random", "--scenario", "circle-1"],
         ["--policy", "random", "--scenario", "random-1000r1000o", "--max-steps", "1"],
     ]
