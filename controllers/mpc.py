@@ -24,10 +24,18 @@ from threadpoolctl import ThreadpoolController
 
 from controllers.belief import BeliefConfig, ObstacleBelief, belief_config
 from controllers.clearance import view_bounded
-from controllers.cost import CostWeights, PlanningProblem, cost, cost_and_gradient, rollout
+from controllers.cost import CostWeights, PlanningProblem, cost_and_gradient, rollout
 from controllers.risk import B_OBS, ellipse_inflation, kappa, r_rr, r_safe
 from controllers.safety import SafetyConfig, SafetyGuard, resolve
 from controllers.solver import DEFAULT_SOLVER, SOLVERS, SolveResult, solve
+from controllers.warm_starts import (
+    SIDE_TRIGGERS,
+    SIDES,
+    WARM_STARTS,
+    penalised,
+    retreats,
+    warm_start,
+)
 from riskenv import Circle, Polyline
 from riskenv.checks import from_fields, is_integer, is_number
 from riskenv.envs.policy import configure
@@ -39,16 +47,6 @@ __all__ = ["INFLATIONS", "SOLVERS", "MPCConfig", "RiskBoundedMPC", "SolveResult"
 _BLAS = ThreadpoolController()
 """L-BFGS-B's small dense products run many times slower on multi-threaded OpenBLAS
 (measured here: 55 ms instead of 0.8 ms per solve), so planning pins BLAS to one thread."""
-
-
-WARM_STARTS = ("shifted", "goal", "stop", "left", "right")
-"""The starts a solve may run from (:attr:`MPCConfig.warm_starts`)."""
-
-SIDES = ("left", "right")
-"""The side starts, which :attr:`MPCConfig.side_trigger` governs."""
-
-SIDE_TRIGGERS = ("retreat", "penalised")
-"""When the side starts run (:attr:`MPCConfig.side_trigger`)."""
 
 
 @dataclass(frozen=True)
@@ -177,37 +175,6 @@ def _inflation(kind: str, alpha: float, radii: dict[str, float]) -> Any:
         return functools.partial(ellipse_inflation, alpha=alpha, **radii)
     base = radii["robot_radius"] + radii["obstacle_radius"] + B_OBS  # "mean": no κ(α)·σ term
     return lambda covs: (np.full(covs.shape[:-2], base), None)
-
-
-def _penalised(result: Any, problem: PlanningProblem, weights: CostWeights) -> bool:
-    """Whether a solution pays any collision or wall penalty. Without one, its cost is
-    that of the convex rest (goal, effort, smoothness), which lower-bounds the whole
-    cost everywhere; so if the solve converged, another start cannot do better."""
-    free = dataclasses.replace(weights, obstacle=0.0, robot=0.0, wall=0.0)
-    return result.cost > cost(result.commands, problem, free) + 1e-12
-
-
-def _retreats(commands: np.ndarray, problem: PlanningProblem) -> bool:
-    """Whether a plan's displacement over the horizon, Δt·Σ u_k, points away from the
-    goal (a negative component along the way to it)."""
-    return float(commands.sum(axis=0) @ (problem.goal - problem.position)) < 0.0
-
-
-def _warm_start(
-    name: str, shifted: np.ndarray, problem: PlanningProblem, v_max: float
-) -> np.ndarray:
-    """The commands (N, 2) a solve starts from (:attr:`MPCConfig.warm_starts`)."""
-    if name == "shifted":
-        return shifted
-    if name == "stop":
-        return np.zeros_like(shifted)
-    to_goal = problem.goal - problem.position
-    if name == "left":  # across the way to the goal: turned by +90°
-        to_goal = np.array([-to_goal[1], to_goal[0]])
-    elif name == "right":  # turned by −90°
-        to_goal = np.array([to_goal[1], -to_goal[0]])
-    scale = v_max / max(float(np.abs(to_goal).max()), 1e-12)  # the faster axis at v_max
-    return np.tile(to_goal * min(scale, 1.0 / problem.dt), (len(shifted), 1))
 
 
 class RiskBoundedMPC:
@@ -383,15 +350,15 @@ class RiskBoundedMPC:
         best, iterations, evaluations, sides = None, 0, 0, None
         for n, name in enumerate(cfg.warm_starts):
             converged = best is not None and best.outcome == "converged"
-            if n and converged and not _penalised(best, problem, weights):
+            if n and converged and not penalised(best, problem, weights):
                 break  # converged clear of every penalty: the global minimum
             if name in SIDES and cfg.side_trigger == "retreat":
                 if sides is None:  # decided once, on the best of the starts before them
-                    sides = best is None or _retreats(best.commands, problem)
+                    sides = best is None or retreats(best.commands, problem)
                 if not sides:
                     continue
             result = solve(
-                problem, weights, _warm_start(name, shifted, problem, v_max), v_max=v_max,
+                problem, weights, warm_start(name, shifted, problem, v_max), v_max=v_max,
                 solver=cfg.solver, max_iterations=cfg.max_iterations,
             )  # fmt: skip
             iterations += result.iterations

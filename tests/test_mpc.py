@@ -6,6 +6,7 @@ from conftest import fixed_env
 
 import controllers.mpc as mpc_module
 import controllers.solver as solver_module
+import controllers.warm_starts as warm_starts
 import riskenv
 from controllers import SOLVERS, CostWeights, MPCConfig, RiskBoundedMPC
 from controllers.cost import PlanningProblem
@@ -247,7 +248,7 @@ def test_each_warm_start_heads_as_named(name, goal, expected):
     """From (1, 1) to the goal (3, 2): the way (2, 1), its faster axis at v_max = 1;
     left and right turn it by ±90° first: (−1, 2) and (1, −2). Within v_max·Δt of the
     goal a start covers the way in one step (0.1 m in 0.2 s: 0.5 m/s); at it, none."""
-    start = mpc_module._warm_start(name, np.ones((8, 2)), _open_room(goal=goal), v_max=1.0)
+    start = warm_starts.warm_start(name, np.ones((8, 2)), _open_room(goal=goal), v_max=1.0)
     np.testing.assert_allclose(start, np.tile(expected, (8, 1)))
 
 
@@ -267,7 +268,7 @@ def test_a_plan_retreats_when_it_moves_away_from_the_goal(step, retreats):
     """The way to the goal is (2, 1): a displacement d retreats when d·(2, 1) < 0, so
     (1, −1.9) (0.1) does not and (1, −2.1) (−0.1) does; straight across, (−1, 2), is 0."""
     commands = np.tile(step, (8, 1))
-    assert mpc_module._retreats(commands, _open_room()) is retreats
+    assert warm_starts.retreats(commands, _open_room()) is retreats
 
 
 @pytest.mark.parametrize(
@@ -296,7 +297,7 @@ def test_the_side_starts_run_as_their_trigger_says(monkeypatch, trigger, shifted
     commands = policy._solve(0, problem, plan, CostWeights())
     np.testing.assert_array_equal(commands, plan)
     v_max = policy._scenario.v_max
-    expected = [mpc_module._warm_start(n, plan, problem, v_max=v_max) for n in solved]
+    expected = [warm_starts.warm_start(n, plan, problem, v_max=v_max) for n in solved]
     assert len(starts) == len(expected)
     for got, want in zip(starts, expected, strict=True):
         np.testing.assert_allclose(got, want)
