@@ -347,10 +347,11 @@ class RiskBoundedMPC:
         shifted one step (stop where it is not finite)."""
         cfg, start = self.config, time.perf_counter()
         v_max = self._scenario.v_max
-        best, iterations, evaluations, sides = None, 0, 0, None
-        for n, name in enumerate(cfg.warm_starts):
-            converged = best is not None and best.outcome == "converged"
-            if n and converged and not penalised(best, problem, weights):
+        best, clear, iterations, evaluations, sides = None, None, 0, 0, None
+        for name in cfg.warm_starts:
+            if best is not None and clear is None:  # once per best, when a start needs it
+                clear = best.outcome == "converged" and not penalised(best, problem, weights)
+            if clear:
                 break  # converged clear of every penalty: the global minimum
             if name in SIDES and cfg.side_trigger == "retreat":
                 if sides is None:  # decided once, on the best of the starts before them
@@ -364,7 +365,7 @@ class RiskBoundedMPC:
             iterations += result.iterations
             evaluations += result.evaluations
             if result.outcome != "failed" and (best is None or result.cost < best.cost):
-                best = result
+                best, clear = result, None
         self._solve_times.append(time.perf_counter() - start)
         self._iterations.append(iterations)
         self._evaluations.append(evaluations)
