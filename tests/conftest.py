@@ -1,4 +1,4 @@
-"""Shared test setup: headless pygame, and small helpers to build envs and worlds."""
+"""Shared test setup: headless pygame, and small helpers to build envs, worlds and planning problems."""
 
 import os
 
@@ -9,9 +9,43 @@ import numpy as np
 import pytest
 
 import riskenv
+from controllers.cost import PlanningProblem
 from riskenv.sim.world import World
 
 PRESETS = riskenv.scenarios.names()
+
+DT = 0.2
+FAR = 100.0  # walls this far away never act
+
+
+def problem(
+    position=(0.0, 0.0),
+    goal=(0.0, 0.0),
+    *,
+    horizon=1,
+    last_command=(0.0, 0.0),
+    obstacles=(),
+    r_safe=1.0,
+    others=(),
+    r_rr=0.6,
+    lower=(-FAR, -FAR),
+    upper=(FAR, FAR),
+) -> PlanningProblem:
+    """A problem with still obstacles and still robots at the given centres."""
+    means = np.asarray(obstacles, dtype=float).reshape(1, -1, 2).repeat(horizon, axis=0)
+    robots = np.asarray(others, dtype=float).reshape(-1, 1, 2).repeat(horizon, axis=1)
+    return PlanningProblem(
+        position=np.asarray(position, dtype=float),
+        goal=np.asarray(goal, dtype=float),
+        last_command=np.asarray(last_command, dtype=float),
+        dt=DT,
+        obstacle_means=means,
+        r_safe=np.full(means.shape[:2], r_safe),
+        others=robots,
+        r_rr=r_rr,
+        lower=np.asarray(lower, dtype=float),
+        upper=np.asarray(upper, dtype=float),
+    )
 
 
 def make_world(robots, obstacles=(), workspace=(10.0, 10.0), substeps=8, **options) -> World:

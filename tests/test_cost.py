@@ -5,6 +5,7 @@ import re
 
 import numpy as np
 import pytest
+from conftest import DT, problem
 from scipy.optimize import minimize
 
 from controllers.cost import (
@@ -14,39 +15,6 @@ from controllers.cost import (
     cost_and_gradient,
     rollout,
 )
-
-DT = 0.2
-FAR = 100.0  # walls this far away never act
-
-
-def problem(
-    position=(0.0, 0.0),
-    goal=(0.0, 0.0),
-    *,
-    horizon=1,
-    last_command=(0.0, 0.0),
-    obstacles=(),
-    r_safe=1.0,
-    others=(),
-    r_rr=0.6,
-    lower=(-FAR, -FAR),
-    upper=(FAR, FAR),
-) -> PlanningProblem:
-    """A problem with still obstacles and still robots at the given centres."""
-    means = np.asarray(obstacles, dtype=float).reshape(1, -1, 2).repeat(horizon, axis=0)
-    robots = np.asarray(others, dtype=float).reshape(-1, 1, 2).repeat(horizon, axis=1)
-    return PlanningProblem(
-        position=np.asarray(position, dtype=float),
-        goal=np.asarray(goal, dtype=float),
-        last_command=np.asarray(last_command, dtype=float),
-        dt=DT,
-        obstacle_means=means,
-        r_safe=np.full(means.shape[:2], r_safe),
-        others=robots,
-        r_rr=r_rr,
-        lower=np.asarray(lower, dtype=float),
-        upper=np.asarray(upper, dtype=float),
-    )
 
 
 def central_differences(u: np.ndarray, pr: PlanningProblem, w: CostWeights) -> np.ndarray:

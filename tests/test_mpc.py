@@ -2,14 +2,13 @@
 
 import numpy as np
 import pytest
-from conftest import fixed_env
+from conftest import fixed_env, problem
 
 import controllers.mpc as mpc_module
 import controllers.solver as solver_module
 import controllers.warm_starts as warm_starts
 import riskenv
 from controllers import SOLVERS, CostWeights, MPCConfig, RiskBoundedMPC
-from controllers.cost import PlanningProblem
 from riskenv.envs import registry
 from riskenv.episodes.loop import run_episode
 from riskenv.episodes.records import EpisodeTask
@@ -248,16 +247,10 @@ def test_each_warm_start_heads_as_named(name, goal, expected):
     """From (1, 1) to the goal (3, 2): the way (2, 1), its faster axis at v_max = 1;
     left and right turn it by ±90° first: (−1, 2) and (1, −2). Within v_max·Δt of the
     goal a start covers the way in one step (0.1 m in 0.2 s: 0.5 m/s); at it, none."""
-    start = warm_starts.warm_start(name, np.ones((8, 2)), _open_room(goal=goal), v_max=1.0)
+    start = warm_starts.warm_start(
+        name, np.ones((8, 2)), problem((1.0, 1.0), goal, horizon=8), v_max=1.0
+    )
     np.testing.assert_allclose(start, np.tile(expected, (8, 1)))
-
-
-def _open_room(position=(1.0, 1.0), goal=(3.0, 2.0)) -> PlanningProblem:
-    return PlanningProblem(  # no obstacle: the heading alone
-        position=np.array(position), goal=np.array(goal), last_command=np.zeros(2),
-        dt=0.2, obstacle_means=np.empty((8, 0, 2)), r_safe=np.empty((8, 0)),
-        others=np.empty((0, 8, 2)), r_rr=0.6, lower=np.zeros(2), upper=np.full(2, 10.0),
-    )  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -268,7 +261,7 @@ def test_a_plan_retreats_when_it_moves_away_from_the_goal(step, retreats):
     """The way to the goal is (2, 1): a displacement d retreats when d·(2, 1) < 0, so
     (1, −1.9) (0.1) does not and (1, −2.1) (−0.1) does; straight across, (−1, 2), is 0."""
     commands = np.tile(step, (8, 1))
-    assert warm_starts.retreats(commands, _open_room()) is retreats
+    assert warm_starts.retreats(commands, problem((1.0, 1.0), (3.0, 2.0), horizon=8)) is retreats
 
 
 @pytest.mark.parametrize(
@@ -293,11 +286,11 @@ def test_the_side_starts_run_as_their_trigger_says(monkeypatch, trigger, shifted
     policy = RiskBoundedMPC(side_trigger=trigger)
     policy.reset(fixed_env([(1.0, 1.0)], [(3.0, 2.0)]))  # its warm-up solves for real
     monkeypatch.setattr(mpc_module, "solve", fake_solve)
-    problem, plan = _open_room(), np.tile(shifted, (8, 1))
-    commands = policy._solve(0, problem, plan, CostWeights())
+    room, plan = problem((1.0, 1.0), (3.0, 2.0), horizon=8), np.tile(shifted, (8, 1))
+    commands = policy._solve(0, room, plan, CostWeights())
     np.testing.assert_array_equal(commands, plan)
     v_max = policy._scenario.v_max
-    expected = [warm_starts.warm_start(n, plan, problem, v_max=v_max) for n in solved]
+    expected = [warm_starts.warm_start(n, plan, room, v_max=v_max) for n in solved]
     assert len(starts) == len(expected)
     for got, want in zip(starts, expected, strict=True):
         np.testing.assert_allclose(got, want)
